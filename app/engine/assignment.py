@@ -58,7 +58,16 @@ from .allocation import GENERATORS, Candidate, CandidateOptions, RoundProblem, g
 from .mapf.grid import Grid
 from .profiles import BooleanRequirement, NumberRequirement, OrdinalRequirement, Scenario, SetRequirement
 from .suitability import SuitabilityMatrix, describe_requirement
-from .voting import DEFAULT_GRADE_BANDS, METHODS, HybridResult, MethodResult, VotingParams, hybrid, run_methods
+from .voting import (
+    DEFAULT_GRADE_BANDS,
+    METHODS,
+    HybridResult,
+    MethodResult,
+    VotingParams,
+    hybrid,
+    ranking_text,
+    run_methods,
+)
 
 DECISIONS = ("hybrid", "optimal", *METHODS)
 Matcher = Callable[[RoundProblem, int], np.ndarray]
@@ -230,7 +239,8 @@ class AssignmentResult:
             "candidates": cands,
             "methods": {name: res.to_json(ids, digits) for name, res in rnd.methods.items()},
             "hybrid": {"ranking": list(h.ranking), "scores": [round(float(s), digits) for s in h.scores],
-                       "winner": h.winner, "agreement": round(h.agreement, digits),
+                       "tiers": [list(t) for t in h.tiers], "ranking_text": ranking_text(h.tiers),
+                       "winner": h.winner, "agreement": round(h.agreement, digits), "agreeing": list(h.agreeing),
                        "kendall_w": round(h.kendall_w, digits), "margin": round(h.margin, digits),
                        "adjudication": rnd.adjudication},
             "winner": rnd.winner,

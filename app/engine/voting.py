@@ -17,10 +17,15 @@ level) and the full ``ranking`` after the tie-breaks.
 **The hybrid** combines the six rankings by Borda over the methods: each method gives a
 candidate one point per candidate it places on a worse level and half a point per
 candidate on the same level; the most points win (same tie-breaks). ``agreement`` is the
-share of the methods whose winner is the hybrid's winner; ``kendall_w`` is Kendall's
+share of the methods that rank the hybrid's winner first *or tied first* (a method that cannot
+separate the winner from its own first choice agrees with it); ``kendall_w`` is Kendall's
 coefficient of concordance of the six weak orders (with the tie correction), 1 when they
 agree completely. ``margin`` is the gap between the top two hybrid scores, normalised
 by the largest possible score (6 · (m − 1)).
+
+**Ties are shown as ties.** A method's ``tiers`` group the candidates it cannot separate
+(same level), best first, each tier in tie-break order; :func:`ranking_text` writes them as
+``#0 = #1 = #2 › #5``. The tie-breaks decide the winner, never the displayed order of a tier.
 """
 
 from __future__ import annotations
@@ -72,12 +77,54 @@ class MethodResult:
     def winner(self) -> int:
         return self.ranking[0]
 
+    @property
+    def tiers(self) -> tuple[tuple[int, ...], ...]:
+        """The candidates grouped by level, best first, each group in ranking order."""
+        return tiers_of(self.levels, self.ranking)
+
+    def ranks_first(self, candidate: int) -> bool:
+        """Whether the method ranks ``candidate`` first or tied first."""
+        return bool(self.levels[candidate] == self.levels[self.winner])
+
     def to_json(self, ids: list[int] | None = None, digits: int = 4) -> dict[str, Any]:
+        """``ranking`` (ids after the tie-breaks), ``winner``, ``scores`` (by candidate index),
+        ``tiers`` (ids the method cannot separate, best first), ``tied_first`` (the ids of the first
+        tier) and ``ranking_text`` (``#0 = #1 › #2``), plus the method's details."""
         ids = ids if ids is not None else list(range(len(self.scores)))
+        tiers = self.tiers
         out = {"ranking": [ids[c] for c in self.ranking], "winner": ids[self.winner],
-               "scores": [round(float(s), digits) for s in self.scores]}
+               "scores": [round(float(s), digits) for s in self.scores],
+               "tiers": [[ids[c] for c in tier] for tier in tiers], "tied_first": [ids[c] for c in tiers[0]],
+               "ranking_text": ranking_text(tiers, ids)}
         out.update(self.details)
         return out
+
+
+def tiers_of(levels: np.ndarray, ranking: tuple[int, ...]) -> tuple[tuple[int, ...], ...]:
+    """Group ``ranking`` into runs of equal ``levels`` (the ranking orders levels best first).
+
+    >>> tiers_of(np.array([0, 0, 1, 0]), (1, 0, 3, 2))
+    ((1, 0, 3), (2,))
+    """
+    out: list[list[int]] = []
+    last = None
+    for c in ranking:
+        if out and levels[c] == last:
+            out[-1].append(int(c))
+        else:
+            out.append([int(c)])
+            last = levels[c]
+    return tuple(tuple(t) for t in out)
+
+
+def ranking_text(tiers: tuple[tuple[int, ...], ...], ids: list[int] | None = None) -> str:
+    """A weak order as text: ties with ``=``, strict preference with ``›``.
+
+    >>> ranking_text(((0, 1, 2), (5,), (3, 4)))
+    '#0 = #1 = #2 › #5 › #3 = #4'
+    """
+    name = (lambda c: f"#{c}") if ids is None else (lambda c: f"#{ids[c]}")
+    return " › ".join(" = ".join(name(c) for c in tier) for tier in tiers)
 
 
 Method = Callable[[np.ndarray, np.ndarray, VotingParams], MethodResult]
@@ -290,13 +337,23 @@ class HybridResult:
     scores: np.ndarray  # (m,) Borda points over the methods
     normalized: np.ndarray  # scores / (methods · (m − 1))
     ranking: tuple[int, ...]
-    agreement: float
+    agreement: float  # share of the methods ranking the winner first or tied first
     kendall_w: float
     margin: float
+    agreeing: tuple[str, ...] = ()  # the methods that rank the winner first or tied first
 
     @property
     def winner(self) -> int:
         return self.ranking[0]
+
+    @property
+    def levels(self) -> np.ndarray:
+        """0 = best; candidates with equal hybrid points share a level."""
+        return np.unique(-np.round(self.scores, 9), return_inverse=True)[1].reshape(-1)
+
+    @property
+    def tiers(self) -> tuple[tuple[int, ...], ...]:
+        return tiers_of(self.levels, self.ranking)
 
 
 def kendall_w(levels: list[np.ndarray]) -> float:
@@ -329,9 +386,10 @@ def hybrid(results: Mapping[str, MethodResult], tiebreak: np.ndarray) -> HybridR
     normalized = points / top
     _, ranking = _order([points], tiebreak)
     winner = ranking[0]
-    agreement = sum(res.winner == winner for res in results.values()) / max(len(results), 1)
+    agreeing = tuple(name for name, res in results.items() if res.ranks_first(winner))
+    agreement = len(agreeing) / max(len(results), 1)
     margin = float(normalized[ranking[0]] - normalized[ranking[1]]) if m > 1 else 1.0
-    return HybridResult(points, normalized, ranking, float(agreement), kendall_w(levels), margin)
+    return HybridResult(points, normalized, ranking, float(agreement), kendall_w(levels), margin, agreeing)
 
 
 def run_methods(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingParams = VotingParams()) -> dict[str, MethodResult]:

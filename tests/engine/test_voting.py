@@ -185,3 +185,25 @@ def test_average_ranks_equal_scipys_rankdata_with_ties():
             assert np.array_equal(average_ranks(x), rankdata(x, axis=1, method="average")), (shape, levels)
     assert average_ranks(np.array([3.0, 1.0, 3.0, 2.0])).tolist() == [3.5, 1.0, 3.5, 2.0]
     assert average_ranks(np.zeros((0, 4))).shape == (0, 4)
+
+
+def test_ties_are_tiers_and_a_method_tied_first_agrees():
+    # Three voters who cannot tell candidates 0 and 1 apart, and rate 2 lower: every method
+    # ties 0 and 1 first; the tie-break (candidate 1's larger total) picks 1 for every one.
+    tied = np.array([[0.8, 0.8, 0.2], [0.9, 0.9, 0.1], [0.7, 0.7, 0.6]])
+    totals = np.array([1.0, 2.0, 0.0])
+    res = run_methods(tied, totals)
+    for name, r in res.items():
+        assert r.tiers[0] == (1, 0), name
+        assert r.to_json()["ranking_text"].startswith("#1 = #0"), name
+        assert r.to_json()["tied_first"] == [1, 0]
+    h = hybrid(res, totals)
+    assert h.winner == 1 and h.agreement == 1.0 and set(h.agreeing) == set(res)
+    assert h.tiers == ((1, 0), (2,))
+    # A method whose own first choice is another candidate, tied with the winner, still agrees;
+    # one that ranks the winner strictly second does not.
+    from app.engine.voting import MethodResult, tiers_of
+    a = MethodResult("a", np.zeros(3), np.array([0, 0, 1]), (0, 1, 2))
+    b = MethodResult("b", np.zeros(3), np.array([0, 1, 2]), (0, 1, 2))
+    assert a.ranks_first(1) and not b.ranks_first(1)
+    assert tiers_of(np.array([1, 0, 0]), (1, 2, 0)) == ((1, 2), (0,))
