@@ -140,7 +140,7 @@ def _site_fields(scenario: Scenario) -> dict[str, Any]:
     return {
         "name": spec.name, "width": spec.width, "height": spec.height,
         "obstacles": [list(c) for c in spec.obstacles], "cell_size_m": spec.cell_size_m,
-        "description": spec.description,
+        "step_s": spec.step_s, "description": spec.description,
         "attributes": {k: v.model_dump(mode="json") for k, v in scenario.attributes.items()},
     }
 

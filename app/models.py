@@ -152,6 +152,7 @@ class SiteBase(SQLModel):
     height: int
     obstacles: list[Cell] = Field(default_factory=list, sa_type=JSONDocument)
     cell_size_m: float = 1.0
+    step_s: float | None = None
     description: str = Field(default="", sa_type=Text)
     attributes: dict[str, AttributeSpec] = Field(
         default_factory=dict, sa_type=JSONDocument, description="Attributes the site declares beyond the defaults."

@@ -85,6 +85,8 @@ def test_sets_booleans_and_undetermined():
         (lambda d: d["tasks"][0]["requirements"].update(reach_m={"min": 2, "weight": 0}), "tasks[0].requirements.reach_m", "weight"),
         (lambda d: d["attributes"].update(colour={"kind": "rainbow"}), "attributes", "unknown kind 'rainbow'"),
         (lambda d: d["site"].update(width=5000), "site.width", "limit 2048"),
+        (lambda d: d["site"].update(step_s=-2), "site.step_s", "greater than 0"),
+        (lambda d: d["site"].update(step_s=float("nan")), "site.step_s", "finite"),
     ],
 )
 def test_bad_documents_name_the_field(mutate, field, needle):
@@ -126,3 +128,11 @@ def test_read_scenario_file_takes_str_and_path_json_and_yaml(tmp_path):
     listy.write_text("- 1\n")
     with pytest.raises(ValueError, match="list.yaml: a scenario is a mapping"):
         read_scenario_file(listy)
+
+
+def test_the_step_length_is_optional_and_kept():
+    doc = table1()
+    assert load_scenario(doc).site.step_s is None
+    doc["site"]["step_s"] = 2.5
+    sc = load_scenario(doc)
+    assert sc.site.step_s == 2.5 and load_scenario(sc.document()).site.step_s == 2.5

@@ -375,6 +375,9 @@ class SiteSpec(BaseModel):
     height: int = Field(ge=1)
     obstacles: list[Cell] = Field(default_factory=list)
     cell_size_m: float = Field(1.0, gt=0, le=1000)
+    step_s: float | None = Field(None, gt=0, le=86_400, allow_inf_nan=False,
+                                 description="Seconds of one plan time step, if the site gives it (schedules are then "
+                                 "also shown in clock time); none: plans count steps only.")
     description: str = Field("", max_length=20000, description="Construction context (weather, phase…), given to the LLM.")
 
     _blocked: frozenset[Cell] = PrivateAttr(default=frozenset())
