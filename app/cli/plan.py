@@ -31,7 +31,8 @@ EXIT_FAILED = 1
 
 _OPTION_FLAGS = {
     "method": "--method", "planner": "--planner", "w": "--w", "time_limit_s": "--time-limit", "seed": "--seed",
-    "adjudication_margin": "HVBTA_LLM_ADJUDICATION_MARGIN",
+    "adjudication_margin": "HVBTA_LLM_ADJUDICATION_MARGIN", "schedule": "--schedule", "coordination": "--coordination",
+    "schedule_time_limit_s": "--schedule-time-limit",
 }
 
 
@@ -45,7 +46,12 @@ def table(result: PlanResult) -> str:
     doc = result.to_json()
     m = doc["metrics"]
     lines: list[str] = []
-    if result.succeeded:
+    if result.succeeded and m["schedule_mode"] == "continuous":
+        lb = m["lower_bound"]
+        lines.append(f"Plan succeeded: continuous schedule, makespan {m['makespan']} (lower bound {lb['value']}, "
+                     f"× {m['makespan_ratio'] or 1:.3f}), utilisation {m['utilisation']:.1%}; total suitability "
+                     f"{m['total_suitability']:.4f} = {m['quality']:.4f} × the rounds' optimum")
+    elif result.succeeded:
         lines.append(f"Plan succeeded: {m['rounds']} round(s), makespan {m['makespan']}, sum of costs {m['sum_of_costs']}; "
                      f"total suitability {m['total_suitability']:.4f} = {m['quality']:.4f} × the rounds' optima")
     else:
@@ -57,7 +63,14 @@ def table(result: PlanResult) -> str:
         lines.append("LLM: " + report_summary(llm.get("report", {})))
     else:
         lines.append(f"LLM: {llm.get('reason', 'not used')}" + (f" ({llm['error']})" if llm.get("error") else ""))
-    if doc["schedule"]:
+    if m["schedule_mode"] == "continuous" and doc["votes"]["rounds"]:
+        lines += ["", *_vote_lines(doc["votes"]["rounds"][0])]
+    if doc["schedule"] and m["schedule_mode"] == "continuous":
+        lines += ["", "Schedule (as carried out on the paths)"]
+        lines += _rows(["arrives", "start", "end", "robot", "task", "cell"],
+                       [[str(s["arrival"]), str(s["start"]), str(s["end"]), s["robot"], s["task"], str(s["location"])]
+                        for s in doc["schedule"]])
+    elif doc["schedule"]:
         lines += ["", "Schedule"]
         lines += _rows(["round", "start", "end", "robot", "task", "cell"],
                        [[str(s["round"]), str(s["start"]), str(s["end"]), s["robot"], s["task"], str(s["location"])]
@@ -65,7 +78,11 @@ def table(result: PlanResult) -> str:
     elif doc["assignment"]:
         lines += ["", "Assignment (no schedule: the plan failed)"]
         lines += [f"  {robot}: {' → '.join(tasks)}" for robot, tasks in doc["assignment"].items()]
-    rounds = m["search"]["rounds"]
+    search = m["search"]
+    if m["schedule_mode"] == "continuous" and "events" in search:
+        lines += ["", f"Paths: {search['mode']} coordination, {search['events']} re-planning events, "
+                  f"{search['fallbacks']} fallbacks, {search['parked']} robots parked, {search['runtime_s']:.3f} s"]
+    rounds = search["rounds"]
     if rounds:
         lines += ["", f"Paths per round (planner {m['search']['planner']}, time limit {m['search']['time_limit_s']:g} s)"]
 
@@ -83,6 +100,22 @@ def table(result: PlanResult) -> str:
     if doc["unassigned_robots"]:
         lines += ["", "Unassigned robots"] + [f"  {u['robot']}: {u['reason']}" for u in doc["unassigned_robots"]]
     return "\n".join(lines)
+
+
+def _vote_lines(entry: dict[str, Any]) -> list[str]:
+    """The continuous plan's vote: every candidate schedule, each method's ranking (ties as ties), the decision."""
+    out = ["Candidate schedules"]
+    out += _rows(["id", "makespan", "suitability", "travel", "generators"],
+                 [[f"#{c['id']}", str(c["makespan"]), f"{c['total_suitability']:.3f}", str(c["travel"]),
+                   ", ".join(c["generators"])] for c in entry["candidates"]])
+    out += ["", "Votes"]
+    out += _rows(["method", "ranking"], [[name, res["ranking_text"]] for name, res in entry["methods"].items()]
+                 + [["hybrid", entry["hybrid"]["ranking_text"]]])
+    h = entry["hybrid"]
+    out.append(f"  agreement {h['agreement']:.0%} ({len(h['agreeing'])} of {len(entry['methods'])} methods rank the "
+               f"winner first or tied first)")
+    out += ["", entry["explanation"]["summary"]]
+    return out
 
 
 def _progress_printer() -> Any:
@@ -118,8 +151,16 @@ def _llm_hooks(settings: Any, *, enabled: bool) -> tuple[Any, Any, Any]:
 @click.argument("scenario", type=click.Path(exists=True, dir_okay=False))
 @click.option("--method", type=click.Choice(DECISIONS), default="hybrid", show_default=True,
               help="Decide each round by the hybrid vote, one of the six methods, or the optimum.")
+@click.option("--schedule", "schedule_mode", type=click.Choice(["continuous", "rounds"]), default="continuous",
+              show_default=True, help="continuous: each robot on its own timeline (candidate schedules, voted on); "
+              "rounds: the paper's synchronous assignment rounds.")
+@click.option("--coordination", type=click.Choice(["auto", "joint", "prioritized"]), default="auto", show_default=True,
+              help="Continuous schedule: re-plan every robot together (joint, CBS/ECBS) or one at a time around the "
+              "others (prioritized, SIPP) when goals change; auto: joint up to 50 robots.")
+@click.option("--schedule-time-limit", type=float, default=30.0, show_default=True,
+              help="Continuous schedule: seconds for the candidate schedules and their local search.")
 @click.option("--planner", type=click.Choice(PLANNERS), default="cbs", show_default=True,
-              help="Path planner per round: optimal CBS or bounded-suboptimal ECBS.")
+              help="Path planner per round, or per joint re-planning: optimal CBS or bounded-suboptimal ECBS.")
 @click.option("--w", type=float, default=1.2, show_default=True, help="ECBS suboptimality weight (≥ 1).")
 @click.option("--time-limit", type=float, default=None,
               help="Seconds for the whole path stage, shared by the rounds [default: HVBTA_PLAN_TIME_LIMIT_SECONDS, 60].")
@@ -129,13 +170,15 @@ def _llm_hooks(settings: Any, *, enabled: bool) -> tuple[Any, Any, Any]:
 @click.option("--no-cells", is_flag=True, help="Leave the per-cell explanations out of the suitability section.")
 @click.option("--format", "fmt", type=click.Choice(["json", "table"]), default="json", show_default=True)
 @click.option("--out", type=OutputFile(), default=None, help="Write to this file.")
-def plan(scenario: str, method: str, planner: str, w: float, time_limit: float | None, seed: int,
-         no_ecbs_fallback: bool, no_llm: bool, no_cells: bool, fmt: str, out: str | None) -> None:
+def plan(scenario: str, schedule_mode: str, coordination: str, schedule_time_limit: float, method: str, planner: str,
+         w: float, time_limit: float | None, seed: int, no_ecbs_fallback: bool, no_llm: bool, no_cells: bool, fmt: str,
+         out: str | None) -> None:
     """Plan SCENARIO (.json, .yaml): who does which task, when, and every robot's collision-free path.
 
     Runs the pipeline in-process: suitability matrix, the LLM stage (when HVBTA_LLM_MODEL
-    is set; otherwise undetermined cells get the documented, flagged fallback), voting in
-    rounds, and one MAPF instance per round joined in time. The JSON is the plan result
+    is set; otherwise undetermined cells get the documented, flagged fallback), the vote over
+    candidate schedules, and every robot's path through its tasks (or, with --schedule
+    rounds, voting in rounds and one MAPF instance per round). The JSON is the plan result
     the API serves.
     """
     from app.config import get_settings
@@ -145,7 +188,8 @@ def plan(scenario: str, method: str, planner: str, w: float, time_limit: float |
     except ValidationError as exc:
         raise click.UsageError("; ".join(f"HVBTA_{str(e['loc'][0]).upper()}: {e['msg']}"
                                          for e in exc.errors(include_url=False))) from None
-    values = {"method": method, "planner": planner, "w": w, "seed": seed,
+    values = {"schedule": schedule_mode, "coordination": coordination, "schedule_time_limit_s": schedule_time_limit,
+              "method": method, "planner": planner, "w": w, "seed": seed,
               "time_limit_s": settings.plan_time_limit_seconds if time_limit is None else time_limit,
               "fallback_to_ecbs": not no_ecbs_fallback, "llm": not no_llm, "explain_cells": not no_cells,
               "adjudication_margin": settings.llm_adjudication_margin}

@@ -363,6 +363,12 @@ class _Round:
         return self.ladder(noise, (s, s / 2, s / 4))
 
 
+def optimum(problem: RoundProblem) -> np.ndarray:
+    """``task_of`` of the round's optimum (the most tasks, higher priorities first, then the
+    largest total suitability; see the module docstring): one weighted matching."""
+    return _Round(problem, CandidateOptions()).opt
+
+
 def generate_candidates(problem: RoundProblem, options: CandidateOptions = CandidateOptions(), *,
                         round_index: int = 0,
                         extra: Sequence[tuple[str, np.ndarray]] = ()) -> tuple[list[Candidate], dict[str, float]]:

@@ -290,6 +290,93 @@ def ballots(candidates: Sequence[Candidate], scores: np.ndarray, idle_rating: fl
     return out
 
 
+# --------------------------------------------------------------------------- participants
+
+
+@dataclass
+class Participants:
+    """Who takes part in a plan and which pairs are feasible (the rules of the module docstring).
+
+    ``active``: the available robots (scenario indices; ``rows`` the same as an array);
+    ``open_tasks``: the pending and in-progress tasks; ``feasible[k, j]``: robot ``active[k]``
+    can do task j (suitability > 0) and reach its cell; ``unassigned``: task → why it cannot be
+    assigned (nobody can do or reach it, or it depends on such a task or a cancelled one,
+    transitively); ``skipped``: the done and cancelled tasks. Shared by the rounds and the
+    continuous schedule, so both apply the same rules and give the same reasons.
+    """
+
+    scenario: Scenario
+    matrix: SuitabilityMatrix
+    names: list[str]
+    index_of: dict[str, int]
+    active: list[int]
+    rows: np.ndarray
+    open_tasks: list[int]
+    feasible: np.ndarray
+    unassigned: dict[int, str]
+    skipped: list[dict[str, str]]
+
+    @property
+    def assignable(self) -> list[int]:
+        """The open tasks that can be assigned, in scenario order."""
+        return [j for j in self.open_tasks if j not in self.unassigned]
+
+    def unassigned_tasks(self) -> list[dict[str, str]]:
+        return [{"task": self.names[j], "reason": self.unassigned[j]} for j in self.open_tasks if j in self.unassigned]
+
+    def unassigned_robots(self, plan: dict[int, list[int]], taken: set[int]) -> list[dict[str, str]]:
+        """``[{robot, reason}]`` for the offline robots and the available ones without a task in
+        ``plan`` (robot index → task indices); ``taken``: the tasks that went to some robot."""
+        out = []
+        row_of = {i: k for k, i in enumerate(self.active)}
+        for i, robot in enumerate(self.scenario.robots):
+            if robot.status != "available":
+                out.append({"robot": robot.name, "reason": "offline"})
+            elif not plan.get(i):
+                out.append({"robot": robot.name, "reason": _robot_reason(
+                    self.scenario, self.matrix, i, self.open_tasks, self.feasible[row_of[i]], taken)})
+        return out
+
+
+def participants(scenario: Scenario, matrix: SuitabilityMatrix, grid: Grid) -> Participants:
+    """The participants and feasible pairs of ``scenario`` on ``grid`` (see :class:`Participants`).
+    O(robots · tasks) plus one connected-components pass over the grid."""
+    robots, tasks = scenario.robots, scenario.tasks
+    names = [t.name for t in tasks]
+    index_of = {name: j for j, name in enumerate(names)}
+    active = [i for i, r in enumerate(robots) if r.status == "available"]
+    skipped = [{"task": t.name, "status": t.status} for t in tasks if t.status in ("done", "cancelled")]
+    open_tasks = [j for j, t in enumerate(tasks) if t.status in ("pending", "in_progress")]
+
+    _, label = connected_components(grid.graph(), directed=False)
+    robot_part = np.array([label[grid.cell_id(robots[i].start)] for i in active], dtype=np.int64)
+    task_part = np.array([label[grid.cell_id(t.location)] for t in tasks], dtype=np.int64)
+    A = np.array(active, dtype=np.int64)
+    feasible = matrix.feasible[A] & (robot_part[:, None] == task_part[None, :]) if len(A) else np.zeros((0, len(tasks)), bool)
+
+    unassigned: dict[int, str] = {}
+    for j in open_tasks:
+        if not feasible[:, j].any():
+            unassigned[j] = task_reason(scenario, matrix, j, active)
+    changed = True  # blocked, transitively
+    while changed:
+        changed = False
+        for j in open_tasks:
+            if j in unassigned:
+                continue
+            for dep in tasks[j].depends_on:
+                k = index_of[dep]
+                if tasks[k].status == "cancelled":
+                    unassigned[j] = f"blocked: depends on '{dep}', which is cancelled"
+                elif k in unassigned:
+                    unassigned[j] = f"blocked: depends on '{dep}', which cannot be assigned"
+                else:
+                    continue
+                changed = True
+                break
+    return Participants(scenario, matrix, names, index_of, active, A, open_tasks, feasible, unassigned, skipped)
+
+
 # --------------------------------------------------------------------------- assign
 
 
@@ -323,39 +410,9 @@ def assign(scenario: Scenario, matrix: SuitabilityMatrix, options: AssignOptions
                 raise ValueError(f"grid: the start {list(r.start)} of available robot '{r.name}' is blocked")
     t_start = time.perf_counter()
     seconds = {"candidates": 0.0, "voting": 0.0, "travel": 0.0}
-    names = [t.name for t in tasks]
-    index_of = {name: j for j, name in enumerate(names)}
-    active = [i for i, r in enumerate(robots) if r.status == "available"]
-    skipped = [{"task": t.name, "status": t.status} for t in tasks if t.status in ("done", "cancelled")]
-    open_tasks = [j for j, t in enumerate(tasks) if t.status in ("pending", "in_progress")]
-
-    _, label = connected_components(grid.graph(), directed=False)
-    robot_part = np.array([label[grid.cell_id(robots[i].start)] for i in active], dtype=np.int64)
-    task_part = np.array([label[grid.cell_id(t.location)] for t in tasks], dtype=np.int64)
-    A = np.array(active, dtype=np.int64)
-    feasible = matrix.feasible[A] & (robot_part[:, None] == task_part[None, :]) if len(A) else np.zeros((0, len(tasks)), bool)
-
-    unassigned: dict[int, str] = {}
-    for j in open_tasks:
-        if not feasible[:, j].any():
-            unassigned[j] = task_reason(scenario, matrix, j, active)
-    # blocked, transitively
-    changed = True
-    while changed:
-        changed = False
-        for j in open_tasks:
-            if j in unassigned:
-                continue
-            for dep in tasks[j].depends_on:
-                k = index_of[dep]
-                if tasks[k].status == "cancelled":
-                    unassigned[j] = f"blocked: depends on '{dep}', which is cancelled"
-                elif k in unassigned:
-                    unassigned[j] = f"blocked: depends on '{dep}', which cannot be assigned"
-                else:
-                    continue
-                changed = True
-                break
+    part = participants(scenario, matrix, grid)
+    names, index_of, active, skipped = part.names, part.index_of, part.active, part.skipped
+    open_tasks, feasible, unassigned, A = part.open_tasks, part.feasible, part.unassigned, part.rows
 
     remaining = [j for j in open_tasks if j not in unassigned]
     round_of: dict[int, int] = {}
@@ -437,15 +494,8 @@ def assign(scenario: Scenario, matrix: SuitabilityMatrix, options: AssignOptions
         unassigned.setdefault(j, "no robot is available" if not len(active) else "not assigned")
 
     assignment = {robots[i].name: [names[j] for j in plan[i]] for i in active if plan[i]}
-    unassigned_tasks = [{"task": names[j], "reason": unassigned[j]} for j in open_tasks if j in unassigned]
-    unassigned_robots = []
-    row_of = {i: k for k, i in enumerate(active)}
-    for i, robot in enumerate(robots):
-        if robot.status != "available":
-            unassigned_robots.append({"robot": robot.name, "reason": "offline"})
-        elif not plan[i]:
-            unassigned_robots.append({"robot": robot.name, "reason": _robot_reason(
-                scenario, matrix, i, open_tasks, feasible[row_of[i]], round_of)})
+    unassigned_tasks = part.unassigned_tasks()
+    unassigned_robots = part.unassigned_robots(plan, set(round_of))
     seconds["assign"] = time.perf_counter() - t_start
     return AssignmentResult(
         robots=[r.name for r in robots], tasks=names, method=matcher_name or options.method, rounds=rounds,
@@ -596,7 +646,7 @@ def _why_not(cell: dict[str, Any]) -> str:
 
 
 def _robot_reason(scenario: Scenario, matrix: SuitabilityMatrix, i: int, open_tasks: list[int], feasible_row: np.ndarray,
-                  round_of: dict[int, int]) -> str:
+                  taken: set[int] | dict[int, int]) -> str:
     tasks = scenario.tasks
     if not open_tasks:
         return "no tasks to do"
@@ -609,7 +659,7 @@ def _robot_reason(scenario: Scenario, matrix: SuitabilityMatrix, i: int, open_ta
         cols = np.array(open_tasks, dtype=np.int64)
         j = int(cols[int(np.argmin(matrix.hard_failures[i, cols]))])
         return f"meets no task's requirements (closest: '{tasks[j].name}': {_why_not(matrix.cell(i, j))})"
-    done_by_others = [tasks[j].name for j in can if j in round_of]
+    done_by_others = [tasks[j].name for j in can if j in taken]
     if done_by_others:
         more = f" and {len(done_by_others) - 3} more" if len(done_by_others) > 3 else ""
         return f"every task it can do went to another robot ({', '.join(done_by_others[:3])}{more})"
@@ -618,5 +668,5 @@ def _robot_reason(scenario: Scenario, matrix: SuitabilityMatrix, i: int, open_ta
 
 __all__ = [
     "AssignOptions", "Adjudication", "AdjudicationRequest", "Adjudicator", "AssignmentResult", "RoundResult",
-    "assign", "ballots", "task_reason", "DECISIONS", "Matcher",
+    "Participants", "assign", "ballots", "participants", "task_reason", "DECISIONS", "Matcher",
 ]

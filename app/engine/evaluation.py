@@ -260,7 +260,7 @@ def run_method(scenario: Scenario, method: str, *, seed: int = 0, path_options: 
     seconds as ``seconds_<stage>``.
     """
     fields, matcher = method_plan(method, seed)
-    options = PlanOptions(**{"explain_cells": False, **(path_options or {}), **fields})
+    options = PlanOptions(**{"explain_cells": False, "schedule": "rounds", **(path_options or {}), **fields})
     plan = run_plan(scenario, options, llm=llm, adjudicator=adjudicator, matcher=matcher)
     dropped = matcher.infeasible_pairs if isinstance(matcher, RandomVotingMatcher) else 0
     row: dict[str, Any] = {"method": method, "status": plan.status}

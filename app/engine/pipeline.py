@@ -40,16 +40,19 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal, Protocol, runtime_checkable
 
 from pydantic import Field
 
-from .assignment import Adjudicator, AssignmentResult, AssignOptions, Matcher, assign
+from .assignment import Adjudicator, AssignmentResult, AssignOptions, Matcher, assign, participants
 from .mapf.grid import Grid
 from .mapf.validate import Validation, validate_paths
 from .profiles import Scenario
 from .schedule import Job, PathFailure, PathPlan, plan_paths
+from .schedule.continuous import ContinuousAssignment, ContinuousPaths, assign_continuous, check_schedule, plan_continuous_paths
+from .schedule.metrics import plan_metrics
+from .schedule.problem import ScheduleProblem
 from .suitability import SuitabilityMatrix, compute_suitability
 
 STAGES = ("suitability", "llm", "assignment", "paths")
@@ -63,7 +66,22 @@ class PlanOptions(AssignOptions):
     the path stage's. JSON-friendly; the API accepts exactly this model as a plan request's
     options. Every field is validated and errors name it."""
 
-    planner: Literal["cbs", "ecbs"] = Field("cbs", description="Path planner per round: optimal CBS or bounded-suboptimal ECBS.")
+    schedule: Literal["continuous", "rounds"] = Field(
+        "continuous", description="continuous: every robot has its own timeline, a task starts when its robot is on "
+        "the cell and its dependencies have ended (candidate schedules, voted on); rounds: the paper's synchronous "
+        "assignment rounds, one MAPF instance per round.")
+    coordination: Literal["auto", "joint", "prioritized"] = Field(
+        "auto", description="Continuous schedule: how robots' paths are coordinated when goals change. joint: every "
+        "robot re-planned together by the planner (CBS optimal for the current goals); prioritized: one robot at a "
+        "time by SIPP around the others; auto: joint up to joint_max_robots robots.")
+    joint_max_robots: int = Field(50, ge=1, le=10_000, strict=True,
+                                  description="auto coordination: the most robots planned jointly.")
+    schedule_time_limit_s: float = Field(30.0, gt=0, le=86_400, allow_inf_nan=False,
+                                         description="Continuous schedule: the candidate schedules' generation and "
+                                         "local search stop at this limit (fewer or less improved candidates are then "
+                                         "voted on; the result's votes say so).")
+    planner: Literal["cbs", "ecbs"] = Field("cbs", description="Path planner per round (rounds) or per joint event "
+                                            "(continuous): optimal CBS or bounded-suboptimal ECBS.")
     w: float = Field(1.2, ge=1, le=100, allow_inf_nan=False,
                      description="ECBS suboptimality weight (planner ecbs, and the fallback of cbs).")
     time_limit_s: float = Field(60.0, gt=0, le=86_400, allow_inf_nan=False,
@@ -120,12 +138,13 @@ class PlanResult:
     options: PlanOptions
     matrix: SuitabilityMatrix
     llm: dict[str, Any]
-    assignment: AssignmentResult
+    assignment: AssignmentResult | ContinuousAssignment
     unassigned_tasks: list[dict[str, str]]
-    paths: PathPlan
+    paths: PathPlan | ContinuousPaths
     validation: Validation | None
     error: dict[str, Any] | None
     stage_seconds: dict[str, float] = field(default_factory=dict)
+    times: dict[str, Any] = field(default_factory=dict)
 
     @property
     def succeeded(self) -> bool:
@@ -137,10 +156,18 @@ class PlanResult:
         p = self.paths
         o = self.options
         m["stage_seconds"] = {k: round(v, 4) for k, v in self.stage_seconds.items()}
+        m["schedule_mode"] = o.schedule
         m["sum_of_costs"] = p.sum_of_costs if self.succeeded else None
         m["makespan"] = p.makespan if self.succeeded else None
-        m["search"] = {"planner": o.planner, "w": o.w, "time_limit_s": o.time_limit_s,
-                       "fallback_to_ecbs": o.fallback_to_ecbs, "rounds": [r.to_json() for r in p.rounds]}
+        m.update(self.times if self.succeeded else {})
+        search: dict[str, Any] = {"planner": o.planner, "w": o.w, "time_limit_s": o.time_limit_s,
+                                  "fallback_to_ecbs": o.fallback_to_ecbs}
+        if isinstance(p, ContinuousPaths):
+            search.update(p.search_json())
+            search["rounds"] = []
+        else:
+            search["rounds"] = [r.to_json() for r in p.rounds]
+        m["search"] = search
         m["validation"] = self.validation.to_json() if self.validation is not None else None
         return m
 
@@ -163,6 +190,7 @@ class PlanResult:
             "votes": body["votes"],
             "assignment": body["assignment"],
             "unassigned_tasks": self.unassigned_tasks,
+            "assignment_reasons": body.get("assignment_reasons", []),
             "unassigned_robots": body["unassigned_robots"],
             "skipped_tasks": body["skipped_tasks"],
             "schedule": [s.to_json() for s in self.paths.schedule] if ok else [],
@@ -317,8 +345,15 @@ def run_plan(
     bar.emit("assignment", "start")
     t0 = clock()
     grid = path_grid(scenario)
-    result = assign(scenario, matrix, options.assign_options(), adjudicator if options.llm else None, grid=grid,
-                    matcher=matcher)
+    result: AssignmentResult | ContinuousAssignment
+    if options.schedule == "rounds" or matcher is not None:
+        result = assign(scenario, matrix, options.assign_options(), adjudicator if options.llm else None, grid=grid,
+                        matcher=matcher)
+    else:
+        result = assign_continuous(
+            scenario, matrix, grid, method=options.method, quality_floor=options.quality_floor,
+            params=options.voting_params(), adjudicator=adjudicator if options.llm else None,
+            adjudication_margin=options.adjudication_margin, time_limit_s=options.schedule_time_limit_s)
     seconds["assignment"] = clock() - t0
     for key in ("travel", "candidates", "voting"):
         seconds[key] = result.stage_seconds.get(key, 0.0)
@@ -328,12 +363,67 @@ def run_plan(
     _poll(cancel, "paths")
     bar.emit("paths", "start")
     t0 = clock()
+    robots = scenario.robots
+    plan: PathPlan | ContinuousPaths
+    if isinstance(result, ContinuousAssignment):
+        total_tasks = max(result.problem.m, 1)
+
+        def on_events(event: dict[str, Any]) -> None:
+            info = dict(event)
+            kind = info.pop("event")
+            bar.emit("paths", kind, info.get("done", 0) / total_tasks, **info)
+
+        plan = plan_continuous_paths(
+            scenario, grid, result, coordination=options.coordination, joint_max_robots=options.joint_max_robots,
+            planner=options.planner, w=options.w, fallback=options.fallback_to_ecbs, time_limit_s=options.time_limit_s,
+            cancel=cancel, progress=on_events if progress is not None else None)
+        problem = result.problem
+    else:
+        plan = _round_paths(scenario, grid, result, options, cancel, bar if progress is not None else None)
+        problem = None
+    seconds["paths"] = clock() - t0
+    failure: PathFailure | None = plan.failure
+    if failure is not None and failure.kind == "cancelled":
+        raise PlanCancelled("paths", failure.round)
+    error = failure.to_json() if failure is not None else None
+    validation = None
+    times: dict[str, Any] = {}
+    if failure is None:
+        t0 = clock()
+        site_grid = Grid.from_site(scenario.site)
+        validation = (validate_paths(site_grid, [r.start for r in robots], [line[-1] for line in plan.timelines],
+                                     plan.timelines, [r.name for r in robots]) if robots else Validation())
+        if isinstance(plan, ContinuousPaths):
+            validation.problems.extend(check_schedule(scenario, plan))
+        seconds["validation"] = clock() - t0
+        if not validation.ok:  # never serve paths that collide
+            error = {"stage": "paths", "round": None, "kind": "invalid",
+                     "message": "the joined paths fail the independent validator: " + "; ".join(validation.problems[:5]),
+                     "robot": None, "cell": None}
+        else:
+            if problem is None:
+                problem = ScheduleProblem.build(scenario, participants(scenario, matrix, grid), grid)
+            times = plan_metrics(problem, [r.name for r in robots], plan.timelines,
+                                 [s.to_json() for s in plan.schedule], plan.makespan)
+    seconds["total"] = clock() - started
+    bar.emit("paths", "end", 1.0)
+    return PlanResult(
+        status="failed" if error else "succeeded", options=options, matrix=matrix, llm=llm_info, assignment=result,
+        unassigned_tasks=_unassigned_tasks(scenario, result), paths=plan, validation=validation, error=error,
+        stage_seconds=seconds, times=times,
+    )
+
+
+def _round_paths(scenario: Scenario, grid: Grid, result: AssignmentResult, options: PlanOptions,
+                 cancel: Callable[[], bool] | None, bar: _Progress | None) -> PathPlan:
+    """The rounds' path stage: one MAPF instance per round, joined in time."""
     robots, tasks = scenario.robots, scenario.tasks
     rounds = [[Job(i, tasks[j].name, (int(tasks[j].location[0]), int(tasks[j].location[1])), tasks[j].duration)
                for i, j in rnd.pairs] for rnd in result.rounds]
     n_rounds = max(len(rounds), 1)
 
     def on_paths(event: dict[str, Any]) -> None:
+        assert bar is not None
         info = dict(event)
         kind = info.pop("event")
         done = info["round"] + (1 if kind == "round_end" else 0)
@@ -344,31 +434,14 @@ def run_plan(
         [i for i, r in enumerate(robots) if r.status == "available"], rounds,
         planner=options.planner, w=options.w, time_limit_s=options.time_limit_s,
         fallback_to_ecbs=options.fallback_to_ecbs, cbs_time_share=options.cbs_time_share,
-        cancel=cancel, progress=on_paths if progress is not None else None,
+        cancel=cancel, progress=on_paths if bar is not None else None,
     )
-    seconds["paths"] = clock() - t0
-    failure: PathFailure | None = plan.failure
-    if failure is not None and failure.kind == "cancelled":
-        raise PlanCancelled("paths", failure.round)
-    error = failure.to_json() if failure is not None else None
-    validation = None
-    if failure is None:
-        t0 = clock()
-        site_grid = Grid.from_site(scenario.site)
-        validation = (validate_paths(site_grid, [r.start for r in robots], [line[-1] for line in plan.timelines],
-                                     plan.timelines, [r.name for r in robots]) if robots else Validation())
-        seconds["validation"] = clock() - t0
-        if not validation.ok:  # never serve paths that collide
-            error = {"stage": "paths", "round": None, "kind": "invalid",
-                     "message": "the joined paths fail the independent validator: " + "; ".join(validation.problems[:5]),
-                     "robot": None, "cell": None}
-    seconds["total"] = clock() - started
-    bar.emit("paths", "end", 1.0)
-    return PlanResult(
-        status="failed" if error else "succeeded", options=options, matrix=matrix, llm=llm_info, assignment=result,
-        unassigned_tasks=_unassigned_tasks(scenario, result), paths=plan, validation=validation, error=error,
-        stage_seconds=seconds,
-    )
+    types = {t.name: t.type for t in tasks}
+    deps = {t.name: t.depends_on for t in tasks}
+    ends = {s.task: s.end for s in plan.schedule}
+    plan.schedule = [replace(s, type=types[s.task], release=max((ends[d] for d in deps[s.task] if d in ends), default=0))
+                     for s in plan.schedule]
+    return plan
 
 
 __all__ = [

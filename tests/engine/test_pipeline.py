@@ -1,4 +1,7 @@
-"""The whole pipeline: scenario → suitability → LLM hook → rounds → joined paths.
+"""The whole pipeline in the rounds mode: scenario → suitability → LLM hook → rounds → joined paths.
+
+(The continuous schedule, the default, is tested in test_continuous.py with the same checks;
+the properties at the end run both.)
 
 Every plan here is checked against the independent validator (app/engine/mapf/validate.py)
 on the *joined* paths of the whole plan, and its schedule against the scenario: each task
@@ -36,6 +39,7 @@ from tests.conftest import ROOT, TABLE_1
 
 CONSTRUCTION = ROOT / "app" / "engine" / "data" / "construction-30x60.json"
 TIMING_KEYS = {"stage_seconds", "runtime_s", "time_limit_s", "seconds", "setup_s", "elapsed_s"}
+ROUNDS = PlanOptions(schedule="rounds")
 
 
 # --------------------------------------------------------------------------- checks
@@ -113,7 +117,7 @@ def site(width: int, height: int, obstacles: list[list[int]] | None = None) -> d
 
 def test_table_1_plans_as_in_the_paper():
     sc = read_scenario_file(str(TABLE_1))
-    doc = run_plan(sc).to_json()
+    doc = run_plan(sc, ROUNDS).to_json()
     check_plan(doc, sc)
     assert doc["assignment"] == {"A": ["Place Wall Panel"], "C": ["Transport Module"]}
     assert [u["robot"] for u in doc["unassigned_robots"]] == ["B"]
@@ -136,7 +140,7 @@ def test_table_1_plans_as_in_the_paper():
 
 def test_the_bundled_construction_site_plans(tmp_path):
     sc = read_scenario_file(str(CONSTRUCTION))
-    result = run_plan(sc, PlanOptions(time_limit_s=60))
+    result = run_plan(sc, PlanOptions(schedule="rounds", time_limit_s=60))
     doc = result.to_json()
     check_plan(doc, sc)
     assert doc["unassigned_tasks"] == []
@@ -172,7 +176,7 @@ def welder_and_fitter(extra_tasks: list[dict[str, Any]] | None = None, **site_kw
 
 def test_an_idle_robot_on_a_goal_of_the_round_is_parked_on_the_nearest_free_cell():
     sc = load_scenario(welder_and_fitter())
-    doc = run_plan(sc).to_json()
+    doc = run_plan(sc, ROUNDS).to_json()
     check_plan(doc, sc)
     r0, r1 = doc["metrics"]["search"]["rounds"]
     assert r0["parked"] == []
@@ -214,7 +218,7 @@ def test_an_idle_robot_steps_aside_and_comes_back():
         "tasks": [{"name": "T", "location": [4, 0], "duration": 1, "requirements": {"tools": ["welder"]}}],
     }
     sc = load_scenario(doc_in)
-    doc = run_plan(sc).to_json()
+    doc = run_plan(sc, ROUNDS).to_json()
     check_plan(doc, sc)
     b = cells_of(doc, "B")
     assert (2, 1) in b and b[-1] == (2, 0)  # stepped into the pocket and back
@@ -225,7 +229,7 @@ def test_rounds_with_zero_durations_and_a_robot_reusing_its_cell():
     extra = [{"name": "weld again", "location": [2, 1], "duration": 0, "depends_on": ["fit"],
               "requirements": {"tools": ["welder"]}}]
     sc = load_scenario(welder_and_fitter(extra))
-    doc = run_plan(sc).to_json()
+    doc = run_plan(sc, ROUNDS).to_json()
     check_plan(doc, sc)
     assert doc["assignment"] == {"W": ["weld", "weld again"], "F": ["fit"]}
     last = doc["schedule"][-1]
@@ -238,17 +242,17 @@ def test_rounds_with_zero_durations_and_a_robot_reusing_its_cell():
 
 
 def test_no_robots_no_tasks_and_everyone_offline_give_clear_results():
-    doc = run_plan(load_scenario({"site": site(3, 3)})).to_json()
+    doc = run_plan(load_scenario({"site": site(3, 3)}), ROUNDS).to_json()
     assert doc["status"] == "succeeded" and doc["paths"] == {} and doc["schedule"] == []
     sc = load_scenario({"site": site(3, 3), "robots": [{"name": "a", "start": [0, 0]}]})
-    doc = run_plan(sc).to_json()
+    doc = run_plan(sc, ROUNDS).to_json()
     check_plan(doc, sc)
     assert doc["unassigned_robots"] == [{"robot": "a", "reason": "no tasks to do"}] and doc["paths"] == {"a": [[0, 0, 0]]}
-    doc = run_plan(load_scenario({"site": site(3, 3), "tasks": [{"name": "t", "location": [1, 1]}]})).to_json()
+    doc = run_plan(load_scenario({"site": site(3, 3), "tasks": [{"name": "t", "location": [1, 1]}]}), ROUNDS).to_json()
     assert doc["status"] == "succeeded" and doc["unassigned_tasks"] == [{"task": "t", "reason": "no robot is available"}]
     sc = load_scenario({"site": site(3, 3), "robots": [{"name": "a", "start": [0, 0], "status": "offline"}],
                         "tasks": [{"name": "t", "location": [1, 1]}]})
-    doc = run_plan(sc).to_json()
+    doc = run_plan(sc, ROUNDS).to_json()
     check_plan(doc, sc)
     assert doc["unassigned_robots"] == [{"robot": "a", "reason": "offline"}]
     assert doc["unassigned_tasks"][0]["reason"].startswith("no robot is available")
@@ -265,7 +269,7 @@ def test_tasks_nobody_can_do_and_their_dependants_are_reported():
             {"name": "light", "location": [1, 1], "requirements": {"payload_kg": {"min": 50}}},
         ],
     })
-    doc = run_plan(sc).to_json()
+    doc = run_plan(sc, ROUNDS).to_json()
     check_plan(doc, sc)
     reasons = {u["task"]: u["reason"] for u in doc["unassigned_tasks"]}
     assert "needs payload_kg ≥ 900 kg" in reasons["heavy"] and "100 kg" in reasons["heavy"]
@@ -280,7 +284,7 @@ def test_a_task_cell_no_capable_robot_can_reach():
         "robots": [{"name": "a", "start": [0, 0]}],
         "tasks": [{"name": "walled", "location": [3, 0]}, {"name": "open", "location": [1, 1]}],
     })
-    doc = run_plan(sc).to_json()
+    doc = run_plan(sc, ROUNDS).to_json()
     check_plan(doc, sc)
     assert doc["unassigned_tasks"][0]["task"] == "walled"
     assert "can reach its location [3, 0]" in doc["unassigned_tasks"][0]["reason"]
@@ -296,7 +300,7 @@ def test_offline_robots_are_obstacles_for_the_others():
         "tasks": [{"name": "near", "location": [1, 0]}, {"name": "on Z", "location": [2, 0]},
                   {"name": "far", "location": [4, 0]}],
     })
-    doc = run_plan(sc).to_json()
+    doc = run_plan(sc, ROUNDS).to_json()
     check_plan(doc, sc)
     reasons = {u["task"]: u["reason"] for u in doc["unassigned_tasks"]}
     assert set(reasons) == {"on Z", "far"}
@@ -334,7 +338,7 @@ CORRIDOR_DEADLOCK = {  # A must pass idle B in a one-cell-wide corridor: no solu
 @pytest.mark.parametrize("planner", ["cbs", "ecbs"])
 def test_a_round_without_paths_fails_the_plan_within_the_time_limit(planner):
     sc = load_scenario(CORRIDOR_DEADLOCK)
-    result = run_plan(sc, PlanOptions(planner=planner, time_limit_s=0.4))
+    result = run_plan(sc, PlanOptions(schedule="rounds", planner=planner, time_limit_s=0.4))
     doc = result.to_json()
     assert doc["status"] == "failed" and not result.succeeded
     err = doc["error"]
@@ -362,22 +366,22 @@ def test_cbs_timeout_falls_back_to_ecbs_and_is_recorded():
     }
     sc = load_scenario(doc_in)
     # CBS gets a vanishing share of the time: it times out, ECBS(w) solves with the rest
-    doc = run_plan(sc, PlanOptions(cbs_time_share=1e-9, w=1.5)).to_json()
+    doc = run_plan(sc, PlanOptions(schedule="rounds", cbs_time_share=1e-9, w=1.5)).to_json()
     check_plan(doc, sc)
     r0 = doc["metrics"]["search"]["rounds"][0]
     assert r0["fallback"] is True and r0["algo"] == "ecbs" and r0["status"] == "bounded"
     assert [a["algo"] for a in r0["attempts"]] == ["cbs", "ecbs"] and r0["attempts"][0]["status"] == "timeout"
     assert r0["attempts"][1]["w"] == 1.5 and r0["bound"] <= 1.5
     # the share applies only with the fallback: without it CBS has all the time
-    doc = run_plan(sc, PlanOptions(cbs_time_share=1e-9, fallback_to_ecbs=False)).to_json()
+    doc = run_plan(sc, PlanOptions(schedule="rounds", cbs_time_share=1e-9, fallback_to_ecbs=False)).to_json()
     assert doc["status"] == "succeeded" and doc["metrics"]["search"]["rounds"][0]["algo"] == "cbs"
     # and a CBS timeout without the fallback fails the plan, naming the round and the planner
-    doc = run_plan(load_scenario(CORRIDOR_DEADLOCK), PlanOptions(time_limit_s=0.2, fallback_to_ecbs=False)).to_json()
+    doc = run_plan(load_scenario(CORRIDOR_DEADLOCK), PlanOptions(schedule="rounds", time_limit_s=0.2, fallback_to_ecbs=False)).to_json()
     assert doc["status"] == "failed" and doc["error"]["round"] == 0
     assert "cbs stopped by its time limit of 0.2 s" in doc["error"]["message"]
     assert [a["algo"] for a in doc["metrics"]["search"]["rounds"][0]["attempts"]] == ["cbs"]
     # with the optimal planner and time to spare, CBS proves the optimum
-    doc = run_plan(sc).to_json()
+    doc = run_plan(sc, ROUNDS).to_json()
     r0 = doc["metrics"]["search"]["rounds"][0]
     assert r0["status"] == "optimal" and r0["fallback"] is False and r0["bound"] == 1.0
 
@@ -411,7 +415,7 @@ def test_the_time_limit_is_shared_by_the_rounds():
 
 def test_a_hard_round_climbs_the_ladder_without_starving_the_later_rounds(monkeypatch):
     """Each attempt but the last gets a share of the round's part; the last all that remains."""
-    import app.engine.schedule as schedule
+    import app.engine.schedule.rounds as schedule
     from app.engine.mapf.result import MapfResult
 
     now = [0.0]
@@ -452,7 +456,7 @@ def test_a_hard_round_climbs_the_ladder_without_starving_the_later_rounds(monkey
 def test_progress_reports_every_stage_in_order_and_ends_at_one():
     sc = load_scenario(welder_and_fitter())
     events: list[dict[str, Any]] = []
-    run_plan(sc, progress=events.append)
+    run_plan(sc, ROUNDS, progress=events.append)
     fractions = [e["fraction"] for e in events]
     assert fractions == sorted(fractions) and fractions[-1] == 1.0 and fractions[0] == 0.0
     starts = [e["stage"] for e in events if e["event"] == "start"]
@@ -483,7 +487,7 @@ def test_cancel_is_polled_before_every_stage_and_round_and_inside_the_planner(af
         return len(calls) > after
 
     with pytest.raises(PlanCancelled) as info:
-        run_plan(sc, cancel=cancel)
+        run_plan(sc, ROUNDS, cancel=cancel)
     assert (info.value.stage, info.value.round) == (stage, round_)
     assert str(info.value).startswith("plan cancelled during " + stage)
     assert len(calls) == after + 1  # nothing polled after the cancellation
@@ -493,7 +497,7 @@ def test_cancel_between_rounds():
     sc = crowded_welder_and_fitter()
     events: list[dict[str, Any]] = []
     with pytest.raises(PlanCancelled) as info:
-        run_plan(sc, progress=events.append, cancel=lambda: any(e["event"] == "round_end" for e in events))
+        run_plan(sc, ROUNDS, progress=events.append, cancel=lambda: any(e["event"] == "round_end" for e in events))
     assert (info.value.stage, info.value.round) == ("paths", 1)
     assert [e["round"] for e in events if e["event"] == "round_end"] == [0]
 
@@ -506,7 +510,7 @@ def test_the_planner_polls_cancel_inside_a_round():
         polls["n"] += 1
         return False
 
-    run_plan(sc, cancel=count)
+    run_plan(sc, ROUNDS, cancel=count)
     assert polls["n"] > 4 + 2  # 4 stages, 2 rounds: the rest came from inside the planner
 
 
@@ -536,19 +540,19 @@ STORM = {
 def test_the_llm_stage_hook_rescores_undetermined_cells():
     sc = load_scenario(STORM)
     # without an LLM the keyword fallback prefers storm-bot ("anchoring", "storm" in its description)
-    doc = run_plan(sc).to_json()
+    doc = run_plan(sc, ROUNDS).to_json()
     assert doc["assignment"] == {"storm-bot": ["Anchor modules"]}
     assert doc["llm"]["used"] is False and "no LLM stage configured" in doc["llm"]["reason"]
     assert doc["suitability"]["cells"][1][0]["source"] == "fallback"
     fake = FakeLLM()
     assert isinstance(fake, LLMStage)
-    doc = run_plan(sc, llm=fake).to_json()
+    doc = run_plan(sc, ROUNDS, llm=fake).to_json()
     check_plan(doc, sc)
     assert fake.calls == 1 and doc["llm"]["used"] is True and doc["llm"]["report"] == {"model": "fake", "calls": 2}
     assert doc["llm"]["llm_cells"] == 2 and doc["suitability"]["cells"][0][0]["source"] == "llm"
     assert doc["assignment"] == {"anchor-1": ["Anchor modules"]}
     # options.llm = false: the stage is not called
-    doc = run_plan(sc, PlanOptions(llm=False), llm=fake).to_json()
+    doc = run_plan(sc, PlanOptions(schedule="rounds", llm=False), llm=fake).to_json()
     assert fake.calls == 1 and doc["llm"]["enabled"] is False and doc["assignment"] == {"storm-bot": ["Anchor modules"]}
 
 
@@ -559,7 +563,7 @@ def test_a_failing_llm_stage_keeps_the_fallback_and_a_wrong_one_is_refused():
         def score(self, scenario, matrix):
             raise RuntimeError("model unreachable")
 
-    doc = run_plan(sc, llm=Broken()).to_json()
+    doc = run_plan(sc, ROUNDS, llm=Broken()).to_json()
     assert doc["status"] == "succeeded" and doc["llm"]["error"] == "RuntimeError: model unreachable"
     assert doc["assignment"] == {"storm-bot": ["Anchor modules"]}
 
@@ -568,16 +572,16 @@ def test_a_failing_llm_stage_keeps_the_fallback_and_a_wrong_one_is_refused():
             return matrix
 
     with pytest.raises(TypeError, match=r"llm stage: score\(\) must return \(SuitabilityMatrix, dict\)"):
-        run_plan(sc, llm=Wrong())
+        run_plan(sc, ROUNDS, llm=Wrong())
 
     class Other:
         def score(self, scenario, matrix):
             return SuitabilityMatrix.from_scores(["x", "y"], ["z"], np.zeros((2, 1))), {}
 
     with pytest.raises(ValueError, match="other robots or tasks"):
-        run_plan(sc, llm=Other())
+        run_plan(sc, ROUNDS, llm=Other())
     with pytest.raises(TypeError, match=r"llm: must have a score\(scenario, matrix\) method"):
-        run_plan(sc, llm=object())  # type: ignore[arg-type]
+        run_plan(sc, ROUNDS, llm=object())  # type: ignore[arg-type]
 
 
 def test_the_adjudicator_is_passed_to_assign_unless_the_llm_is_off():
@@ -595,7 +599,7 @@ def test_the_adjudicator_is_passed_to_assign_unless_the_llm_is_off():
         return Adjudication(choice=request.ids[1], rationale="prefer the second", model="fake")
 
     # a low quality floor lets the swapped assignment be a candidate; margin 1: always ask
-    opts = PlanOptions(adjudication_margin=1.0, quality_floor=0.5)
+    opts = PlanOptions(schedule="rounds", adjudication_margin=1.0, quality_floor=0.5)
     assert run_plan(sc, opts).to_json()["assignment"] == {"p": ["t1"], "q": ["t2"]}
     doc = run_plan(sc, opts, adjudicator=adjudicator).to_json()
     check_plan(doc, sc)
@@ -679,22 +683,24 @@ def random_scenario(seed: int) -> dict[str, Any]:
             "robots": robots, "tasks": tasks}
 
 
-@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 2**31 - 1), planner=st.sampled_from(["cbs", "ecbs"]))
-def test_random_small_scenarios_give_valid_plans(seed, planner):
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), planner=st.sampled_from(["cbs", "ecbs"]),
+       schedule=st.sampled_from(["continuous", "rounds"]), coordination=st.sampled_from(["joint", "prioritized"]))
+def test_random_small_scenarios_give_valid_plans(seed, planner, schedule, coordination):
     sc = load_scenario(random_scenario(seed))
-    doc = run_plan(sc, PlanOptions(planner=planner, time_limit_s=20, seed=seed % 7)).to_json()
+    opts = PlanOptions(planner=planner, time_limit_s=20, seed=seed % 7, schedule=schedule, coordination=coordination)
+    doc = run_plan(sc, opts).to_json()
     check_plan(doc, sc)
     assigned = {t for ts in doc["assignment"].values() for t in ts}
     left = {u["task"] for u in doc["unassigned_tasks"]}
     assert assigned | left == {t.name for t in sc.tasks} and not assigned & left
 
 
-@settings(max_examples=8, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1))
-def test_plans_are_deterministic_per_seed(seed):
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), schedule=st.sampled_from(["continuous", "rounds"]))
+def test_plans_are_deterministic_per_seed(seed, schedule):
     sc = load_scenario(random_scenario(seed))
-    opts = PlanOptions(seed=seed % 5, time_limit_s=20)
+    opts = PlanOptions(seed=seed % 5, time_limit_s=20, schedule=schedule)
     first = strip_timing(run_plan(sc, opts).to_json())
     again = strip_timing(run_plan(load_scenario(random_scenario(seed)), opts).to_json())
     assert first == again

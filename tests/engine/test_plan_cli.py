@@ -46,9 +46,9 @@ def test_options_reach_the_plan_and_table_yaml_out_work(runner, tmp_path):
     path = tmp_path / "t1.yaml"
     path.write_text(yaml.safe_dump(json.loads(TABLE_1.read_text())))
     target = tmp_path / "plan.json"
-    out = runner.invoke(main, ["plan", str(path), "--method", "borda", "--planner", "ecbs", "--w", "1.5",
-                               "--time-limit", "7", "--seed", "3", "--no-llm", "--no-ecbs-fallback", "--no-cells",
-                               "--out", str(target)])
+    out = runner.invoke(main, ["plan", str(path), "--schedule", "rounds", "--method", "borda", "--planner", "ecbs",
+                               "--w", "1.5", "--time-limit", "7", "--seed", "3", "--no-llm", "--no-ecbs-fallback",
+                               "--no-cells", "--out", str(target)])
     assert out.exit_code == 0 and out.stdout == ""
     doc = json.loads(target.read_text())
     o = doc["options"]
@@ -56,11 +56,35 @@ def test_options_reach_the_plan_and_table_yaml_out_work(runner, tmp_path):
         ("borda", "ecbs", 1.5, 7.0, 3, False, False)
     assert doc["votes"]["method"] == "borda" and doc["metrics"]["search"]["rounds"][0]["algo"] == "ecbs"
     assert "cells" not in doc["suitability"] and doc["options"]["explain_cells"] is False
-    out = runner.invoke(main, ["plan", str(TABLE_1), "--format", "table"])
+    out = runner.invoke(main, ["plan", str(TABLE_1), "--format", "table", "--schedule", "rounds"])
     assert out.exit_code == 0
     text = out.stdout
     assert text.startswith("Plan succeeded: 1 round(s)")
     assert "Place Wall Panel" in text and "B: meets no task's requirements" in text and "optimal" in text
+
+
+def test_the_continuous_schedule_options_and_table(runner, tmp_path):
+    target = tmp_path / "plan.json"
+    out = runner.invoke(main, ["plan", str(TABLE_1), "--coordination", "prioritized", "--schedule-time-limit", "5",
+                               "--method", "condorcet", "--out", str(target)])
+    assert out.exit_code == 0, out.stderr
+    doc = json.loads(target.read_text())
+    assert (doc["options"]["schedule"], doc["options"]["coordination"], doc["options"]["schedule_time_limit_s"]) == \
+        ("continuous", "prioritized", 5.0)
+    assert doc["metrics"]["schedule_mode"] == "continuous" and doc["metrics"]["search"]["mode"] == "prioritized"
+    assert doc["votes"]["rounds"][0]["decided_by"] == "condorcet"
+    out = runner.invoke(main, ["plan", str(TABLE_1), "--format", "table"])
+    assert out.exit_code == 0
+    text = out.stdout
+    assert text.startswith("Plan succeeded: continuous schedule, makespan 17 (lower bound 17")
+    assert "Candidate schedules" in text and "ranking" in text and " chose #" in text
+    assert "agreement 100% (6 of 6 methods rank the winner first or tied first)" in text
+    for bad, needle in ((["--schedule", "waves"], "Invalid value for '--schedule'"),
+                        (["--coordination", "chaos"], "Invalid value for '--coordination'"),
+                        (["--schedule-time-limit", "0"], "--schedule-time-limit: Input should be greater than 0"),
+                        (["--schedule-time-limit", "inf"], "--schedule-time-limit: Input should be a finite number")):
+        out = runner.invoke(main, ["plan", str(TABLE_1), *bad])
+        assert out.exit_code == 2 and needle in out.stderr, (bad, out.stderr)
 
 
 def test_the_default_time_limit_comes_from_the_settings(runner, monkeypatch):
@@ -78,13 +102,20 @@ def test_the_default_time_limit_comes_from_the_settings(runner, monkeypatch):
 def test_a_failed_plan_exits_1_with_the_document_and_the_reason(runner, tmp_path):
     path = tmp_path / "deadlock.json"
     path.write_text(json.dumps(CORRIDOR_DEADLOCK))
-    out = runner.invoke(main, ["plan", str(path), "--time-limit", "0.2"])
+    out = runner.invoke(main, ["plan", str(path), "--time-limit", "0.2", "--schedule", "rounds"])
     assert out.exit_code == 1
     doc = json.loads(out.stdout)
     assert doc["status"] == "failed" and doc["error"]["round"] == 0
     assert "plan failed: round 0: no collision-free paths" in out.stderr
-    out = runner.invoke(main, ["plan", str(path), "--time-limit", "0.2", "--format", "table"])
+    out = runner.invoke(main, ["plan", str(path), "--time-limit", "0.2", "--format", "table", "--schedule", "rounds"])
     assert out.exit_code == 1 and out.stdout.startswith("Plan FAILED: round 0")
+    # the continuous schedule sees at once that B cannot make way in the dead end
+    out = runner.invoke(main, ["plan", str(path)])
+    assert out.exit_code == 1
+    doc = json.loads(out.stdout)
+    assert doc["status"] == "failed" and doc["error"]["kind"] == "stuck" and doc["error"]["robot"] == "B"
+    assert doc["schedule"] == [] and doc["paths"] == {}
+    assert "plan failed: step 0: robot 'B' at [1, 0] must make way" in out.stderr
 
 
 @pytest.mark.parametrize(("args", "needle"), [

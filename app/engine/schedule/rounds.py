@@ -48,10 +48,10 @@ from typing import Any
 
 import numpy as np
 
-from .mapf.grid import Grid
-from .mapf.instance import MapfInputError
-from .mapf.result import MapfResult
-from .mapf.solver import solve
+from ..mapf.grid import Grid
+from ..mapf.instance import MapfInputError
+from ..mapf.result import MapfResult
+from ..mapf.solver import solve
 
 Cell = tuple[int, int]
 PLANNERS = ("cbs", "ecbs")
@@ -71,18 +71,25 @@ class Job:
 
 @dataclass(frozen=True)
 class ScheduledTask:
-    """A task in time: it starts at its robot's final arrival and ends ``duration`` steps later."""
+    """A task in time, as carried out on the paths: its robot ``arrival`` on the cell, its
+    ``release`` (when its dependencies had all ended), ``start`` and ``end`` (``duration`` steps
+    later). ``round`` is the assignment round (None in the continuous schedule); ``type`` the
+    task's type."""
 
     task: str
     robot: str
-    round: int
+    round: int | None
     start: int
     end: int
     location: Cell
+    arrival: int | None = None
+    release: int | None = None
+    type: str | None = None
 
     def to_json(self) -> dict[str, Any]:
         return {"task": self.task, "robot": self.robot, "round": self.round, "start": self.start, "end": self.end,
-                "location": list(self.location)}
+                "location": list(self.location), "arrival": self.start if self.arrival is None else self.arrival,
+                "release": self.release, "type": self.type}
 
 
 @dataclass
@@ -140,17 +147,23 @@ class RoundPaths:
 @dataclass(frozen=True)
 class PathFailure:
     """Why path planning stopped: ``kind`` is ``infeasible``, ``timeout``, ``time_limit``
-    (nothing left for the round), ``parking``, ``input`` or ``cancelled``."""
+    (nothing left for the round), ``parking``, ``stuck`` (robots waiting for each other's cells),
+    ``input`` or ``cancelled``. ``round`` names the round (rounds), ``time`` the time step
+    (continuous schedule)."""
 
-    round: int
+    round: int | None
     kind: str
     message: str
     robot: str | None = None
     cell: Cell | None = None
+    time: int | None = None
 
     def to_json(self) -> dict[str, Any]:
-        return {"stage": "paths", "round": self.round, "kind": self.kind, "message": self.message,
-                "robot": self.robot, "cell": None if self.cell is None else list(self.cell)}
+        out = {"stage": "paths", "round": self.round, "kind": self.kind, "message": self.message,
+               "robot": self.robot, "cell": None if self.cell is None else list(self.cell)}
+        if self.time is not None:
+            out["time"] = self.time
+        return out
 
 
 @dataclass

@@ -1,0 +1,185 @@
+"""Lifelong paths: the reservation table, SIPP, and robots visiting goal sequences.
+
+Every lifelong plan here is checked by the independent validator (continuity, obstacles,
+vertex and swap conflicts) and by the schedule rules: a robot stands on its task's cell from
+start to end, a task starts after its dependencies ended and after its robot arrived.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from app.engine.mapf.grid import Grid
+from app.engine.mapf.lifelong import Visit, plan_lifelong
+from app.engine.mapf.reservations import FOREVER, Reservations
+from app.engine.mapf.sipp import SippStopped, sipp
+from app.engine.mapf.validate import validate_paths
+
+
+def check(grid: Grid, starts, plan, visits) -> None:
+    assert plan.ok, plan.failure
+    lines = plan.timelines
+    v = validate_paths(grid, starts, [line[-1] for line in lines], lines)
+    assert v.ok, v.problems
+    done = {e.task: e for e in plan.executed}
+    expected = {v.task for vs in visits.values() for v in vs}
+    assert set(done) == expected
+    deps = {v.task: v.depends_on for vs in visits.values() for v in vs}
+    for e in plan.executed:
+        line = lines[e.robot]
+        for t in range(e.start, e.end + 1):
+            assert (line[t] if t < len(line) else line[-1]) == e.cell, (e, t)
+        assert e.start >= e.arrival and e.start >= e.release
+        for d in deps[e.task]:
+            assert done[d].end <= e.start
+    for r, vs in visits.items():  # each robot does its visits in order
+        mine = sorted((e for e in plan.executed if e.robot == r), key=lambda e: e.start)
+        assert [e.task for e in mine] == [v.task for v in vs]
+
+
+# --------------------------------------------------------------------------- reservations and SIPP
+
+
+def test_reservations_keep_intervals_release_and_restore():
+    table = Reservations()
+    table.add_path(1, [0, 0, 1, 2], 0)  # cell 0 at 0..1, 1 at 2, 2 from 3 on for ever
+    assert table.occupant(0, 1) == 1 and table.occupant(0, 2) is None and table.occupant(2, 99) == 1
+    assert table.rests(2) == 1 and table.rests(0) is None
+    with pytest.raises(ValueError, match="collides"):
+        table.add_path(2, [1], 2, rest=False)
+    dropped = table.release_from(1, 2)
+    assert table.occupant(1, 2) is None and table.occupant(0, 1) == 1 and table.rests(2) is None
+    table.add_path(1, [5], 2)
+    table.restore(1, 2, dropped)
+    assert table.occupant(1, 2) == 1 and table.rests(2) == 1 and table.occupant(5, 3) is None
+    assert table.intervals(2) == ([3], [FOREVER], [1])
+
+
+def test_sipp_waits_for_a_crossing_robot_and_refuses_a_swap():
+    g = Grid(3, 3)
+    table = Reservations()
+    table.add_path(1, [3, 4, 5], 0)  # the middle row, left to right, then rests on the right
+    assert sipp(g.neighbors, table, 1, 0, 7, g.distances_from(7)) == [1, 1, 4, 7]
+    corridor = Grid(5, 1)
+    table = Reservations()
+    table.add_path(1, [4, 3, 2, 1, 0], 0, rest=False)
+    # a robot going the other way in a one-cell corridor can neither pass nor swap
+    assert sipp(corridor.neighbors, table, 0, 0, 4, corridor.distances_from(4)) is None
+    table = Reservations()
+    table.add_path(1, [3], 0)  # someone rests on the goal for ever
+    assert sipp(corridor.neighbors, table, 0, 0, 3, corridor.distances_from(3)) is None
+
+
+def test_sipp_finds_the_earliest_arrival_around_a_robot_at_work():
+    g = Grid(5, 1)
+    table = Reservations()
+    table.add_path(1, [2] * 6 + [3], 0, rest=False)  # works on the middle cell 0..5, steps right at 6
+    table.add_path(1, [3, 4], 7)
+    path = sipp(g.neighbors, table, 0, 0, 2, g.distances_from(2))
+    assert path is not None and path[-1] == 2 and len(path) - 1 == 6  # enters as the other leaves
+    with pytest.raises(SippStopped) as stop:
+        sipp(g.neighbors, table, 0, 0, 2, g.distances_from(2), deadline=0.0)
+    assert stop.value.reason == "time_limit"
+    with pytest.raises(SippStopped) as stop:
+        sipp(g.neighbors, table, 0, 0, 2, g.distances_from(2), cancel=lambda: True)
+    assert stop.value.reason == "cancel"
+
+
+# --------------------------------------------------------------------------- lifelong plans
+
+
+def V(task: str, cell: tuple[int, int], duration: int, deps: tuple[str, ...] = (), order: float = 0.0) -> Visit:
+    return Visit(task, cell, duration, deps, order)
+
+
+@pytest.mark.parametrize("mode", ["prioritized", "joint"])
+def test_a_robot_waits_for_a_dependency_another_robot_does(mode, joint):
+    g = Grid(6, 3)
+    starts = [(0, 0), (5, 2)]
+    visits = {0: [V("lift", (4, 1), 5, order=4)], 1: [V("fasten", (1, 1), 2, ("lift",), order=9)]}
+    plan = plan_lifelong(g, ["a", "b"], starts, [0, 1], visits, mode=mode, joint=joint(g))
+    check(g, starts, plan, visits)
+    fasten = next(e for e in plan.executed if e.task == "fasten")
+    lift = next(e for e in plan.executed if e.task == "lift")
+    assert fasten.release == lift.end and fasten.start == max(fasten.arrival, lift.end)
+    assert plan.makespan == fasten.end
+
+
+@pytest.mark.parametrize("mode", ["prioritized", "joint"])
+def test_two_robots_share_a_task_cell_one_after_the_other(mode, joint):
+    g = Grid(5, 3)
+    starts = [(0, 1), (4, 1)]
+    visits = {0: [V("weld", (2, 1), 3, order=2)], 1: [V("inspect", (2, 1), 1, ("weld",), order=5)]}
+    plan = plan_lifelong(g, ["a", "b"], starts, [0, 1], visits, mode=mode, joint=joint(g))
+    check(g, starts, plan, visits)
+    weld, insp = sorted(plan.executed, key=lambda e: e.start)
+    assert insp.start >= weld.end + 1  # the welder must leave the cell first
+
+
+def test_robots_swap_ends_of_a_corridor_through_a_side_pocket(joint):
+    # The corridor y = 0 with one pocket cell (2, 1): two robots exchange their cells.
+    g = Grid(5, 2, [(0, 1), (1, 1), (3, 1), (4, 1)])
+    starts = [(0, 0), (4, 0)]
+    visits = {0: [V("east", (4, 0), 1, order=4)], 1: [V("west", (0, 0), 1, order=4)]}
+    for mode in ("prioritized", "joint"):
+        plan = plan_lifelong(g, ["a", "b"], starts, [0, 1], visits, mode=mode, joint=joint(g))
+        check(g, starts, plan, visits)
+
+
+def test_a_done_robot_on_a_needed_cell_is_parked(joint):
+    g = Grid(4, 3)
+    starts = [(1, 1), (3, 2)]
+    visits = {0: [], 1: [V("t", (1, 1), 2, order=3)]}  # a stands, with nothing to do, on b's task cell
+    plan = plan_lifelong(g, ["a", "b"], starts, [0, 1], visits, mode="prioritized")
+    check(g, starts, plan, visits)
+    assert plan.stats["parked"] == 1 and plan.timelines[0][-1] != (1, 1)
+
+
+def test_robots_waiting_for_dependencies_step_aside_for_a_robot_walled_in():
+    # Column x = 1 holds three robots waiting at their tasks (released only at the end);
+    # robot c, west of them, must cross to x = 3: the waiting robots step aside and come back.
+    g = Grid(4, 3)
+    starts = [(1, 0), (1, 1), (1, 2), (0, 1)]
+    final = ("cross",)
+    visits = {0: [V("w0", (1, 0), 1, final, 9)], 1: [V("w1", (1, 1), 1, final, 9)], 2: [V("w2", (1, 2), 1, final, 9)],
+              3: [V("cross", (3, 1), 1, order=1)]}
+    plan = plan_lifelong(g, list("abcd"), starts, [0, 1, 2, 3], visits, mode="prioritized")
+    check(g, starts, plan, visits)
+    assert plan.stats["parked"] >= 1
+
+
+def test_a_plan_that_cannot_go_on_fails_with_the_robot_and_the_cell():
+    # A dead-end corridor: b, done, rests at its end; a must reach that cell: b cannot leave.
+    g = Grid(3, 1)
+    starts = [(0, 0), (2, 0)]
+    visits = {0: [V("end", (2, 0), 1, order=2)], 1: []}
+    plan = plan_lifelong(g, ["a", "b"], starts, [0, 1], visits, mode="prioritized")
+    assert not plan.ok and plan.failure.kind in ("stuck", "infeasible")
+    assert plan.failure.robot in ("a", "b") and plan.failure.message
+
+
+def test_the_time_limit_and_cancel_stop_a_plan_with_a_reason():
+    g = Grid(30, 30)
+    starts = [(0, 0), (29, 29)]
+    visits = {0: [V(f"t{k}", (k % 30, (k * 7) % 30), 1, order=k) for k in range(1, 40)], 1: []}
+    ticks = iter(range(10**6))
+    plan = plan_lifelong(g, ["a", "b"], starts, [0, 1], visits, mode="prioritized", time_limit_s=5,
+                         clock=lambda: next(ticks))
+    assert not plan.ok and plan.failure.kind == "timeout" and "time limit" in plan.failure.message
+    plan = plan_lifelong(g, ["a", "b"], starts, [0, 1], visits, mode="prioritized", cancel=lambda: True)
+    assert not plan.ok and plan.failure.kind == "cancelled"
+
+
+def test_modes_are_validated():
+    g = Grid(2, 2)
+    with pytest.raises(ValueError, match="mode"):
+        plan_lifelong(g, ["a"], [(0, 0)], [0], {0: []}, mode="fastest")
+    with pytest.raises(ValueError, match="joint planner"):
+        plan_lifelong(g, ["a"], [(0, 0)], [0], {0: []}, mode="joint")
+
+
+@pytest.fixture
+def joint():
+    from app.engine.schedule.continuous import joint_planner
+
+    return lambda grid: joint_planner(grid, planner="cbs", w=1.2, fallback=True)
