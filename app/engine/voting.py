@@ -382,7 +382,7 @@ def hybrid(results: Mapping[str, MethodResult], tiebreak: np.ndarray) -> HybridR
         worse = (lv[None, :] > lv[:, None]).sum(axis=1)
         same = (lv[None, :] == lv[:, None]).sum(axis=1) - 1
         points += worse + 0.5 * same
-    top = len(levels) * max(m - 1, 1)
+    top = max(len(levels), 1) * max(m - 1, 1)
     normalized = points / top
     _, ranking = _order([points], tiebreak)
     winner = ranking[0]

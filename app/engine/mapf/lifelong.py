@@ -357,11 +357,13 @@ class _Lifelong:
             a -= 1
         self.arrival[r] = a
 
-    def _drain(self, t: int, stats: dict[str, int], protect: frozenset[int] = frozenset()) -> None:
-        """Plan every queued robot, in queue order (parked ones first)."""
+    def _drain(self, t: int, stats: dict[str, int], protect: frozenset[int] = frozenset(),
+               tries: int = UNBLOCK_TRIES) -> None:
+        """Plan every queued robot, in queue order (parked ones first); ``tries`` bounds how deep
+        robots may be parked to make way for robots that were parked to make way."""
         while self.queue:
             _, _, r = heapq.heappop(self.queue)
-            self._sipp_one(r, t, stats, UNBLOCK_TRIES, protect)
+            self._sipp_one(r, t, stats, tries, protect)
 
     def _sipp_one(self, r: int, t: int, stats: dict[str, int], tries: int, protect: frozenset[int] = frozenset()) -> None:
         """Plan robot r to its goal from step t around everyone else. A robot that finds no path
@@ -387,7 +389,7 @@ class _Lifelong:
             if blockers:
                 for q in blockers:
                     self._park(q, t, avoid=line)
-                self._drain(t, stats, protect | {r})
+                self._drain(t, stats, protect | {r}, tries - 1)
                 self._sipp_one(r, t, stats, tries - 1, protect)
                 return
             self.stalled.add(r)

@@ -187,7 +187,7 @@ def decide(problem: ScheduleProblem, cs: CandidateSet, *, method: str = "hybrid"
     cands = cs.candidates
     ratings = ballots(problem, cands)
     tb = tiebreak(cands)
-    results = run_methods(ratings, tb, params) if len(ratings) else {}
+    results = run_methods(ratings, tb, params)
     hyb = hybrid(results, tb)
     adjudication = None
     if method == "optimal":
