@@ -118,7 +118,7 @@ def canned_model(fake_llm: Any) -> Any:
 
 def _command_line(ctx: click.Context) -> str:
     """The command as given: every option set on the command line, in declaration order."""
-    words = ["hvbta", "bench", "eval"]
+    words = ctx.command_path.split() or ["hvbta", "bench", "eval"]
     for param in ctx.command.params:
         if not isinstance(param, click.Option) or param.name is None:
             continue

@@ -32,6 +32,7 @@ BENCHMARKS: dict[str, str] = {
     "worker": "app.bench.worker:command",
     "viewer": "app.bench.viewer:command",
     "eval": "app.bench.eval:command",
+    "schedule": "app.bench.schedule:command",
     "llm": "app.bench.llm:command",
 }
 

@@ -13,7 +13,7 @@ from pydantic import ValidationError
 
 from app.cli.paths import OutputFile
 from app.engine.profiles import format_errors, load_scenario
-from app.engine.scenarios import KNOBS, LAYOUTS, ScenarioError, generate
+from app.engine.scenarios import KNOBS, LAYOUTS, WORK_PACKAGES, ScenarioError, generate
 
 
 def dumps_json(doc: dict[str, Any]) -> str:
@@ -61,6 +61,8 @@ def scenario() -> None:
 @click.option("--wind-m-s", type=float, default=None, help=KNOBS["wind_m_s"].capitalize() + ".")
 @click.option("--free-text-tasks", type=int, default=None, help=KNOBS["free_text_tasks"].capitalize() + ".")
 @click.option("--infeasible-tasks", type=int, default=None, help=KNOBS["infeasible_tasks"].capitalize() + ".")
+@click.option("--work-package", type=click.Choice(list(WORK_PACKAGES)), default=None,
+              help=KNOBS["work_package"][0].upper() + KNOBS["work_package"][1:] + ".")
 @click.option("--name", type=str, default=None, help=KNOBS["name"].capitalize() + ".")
 @click.option("--out", "out", type=OutputFile(path_type=Path), default=None,
               help="Write the document here instead of standard output.")

@@ -78,7 +78,7 @@ from .site_plan import (
     plan_buildings,
 )
 
-__all__ = ["BUNDLED", "KNOBS", "LAYOUTS", "Knobs", "ScenarioError", "generate", "knobs_from"]
+__all__ = ["BUNDLED", "KNOBS", "LAYOUTS", "WORK_PACKAGES", "Knobs", "ScenarioError", "generate", "knobs_from"]
 
 Cell = tuple[int, int]
 STOREY_HEIGHT_M = 3.0
@@ -110,8 +110,12 @@ class Knobs:
     wind_m_s: float | None = None
     free_text_tasks: int = 0
     infeasible_tasks: int = 0
+    work_package: str = "full"
     name: str | None = None
 
+
+WORK_PACKAGES = ("full", "chains")
+CHAIN_TYPES = frozenset({"transport_module", "place_floor_module", "fasten_anchor", "weld_joint", "inspect"})
 
 KNOBS: dict[str, str] = {
     "cell_size_m": "side of a grid cell in metres, 1 to 4 (default 2.0)",
@@ -120,6 +124,8 @@ KNOBS: dict[str, str] = {
     "wind_m_s": "mean wind speed in m/s, 0 to 25, gusts 1.5 times it (default: drawn from 2 to 8)",
     "free_text_tasks": "how many of the tasks are described only in words, with no requirements (default 0)",
     "infeasible_tasks": "how many structured tasks get a requirement no robot meets (default 0)",
+    "work_package": "full: survey, levelling, transport, floor, walls, roof, fasten, weld, inspect per module; "
+                    "chains: deliver → lift → fasten + weld → inspect per module, lifts stacking (default full)",
     "name": "site name (default <layout>-<robots>x<tasks>-s<seed>)",
 }
 
@@ -156,6 +162,10 @@ def knobs_from(tasks: int, raw: dict[str, Any]) -> Knobs:
         out["free_text_tasks"] = _whole("free_text_tasks", given["free_text_tasks"], 0, tasks)
     if "infeasible_tasks" in given:
         out["infeasible_tasks"] = _whole("infeasible_tasks", given["infeasible_tasks"], 0, tasks - out.get("free_text_tasks", 0))
+    if "work_package" in given:
+        if given["work_package"] not in WORK_PACKAGES:
+            raise ScenarioError(f"work_package: must be one of {', '.join(WORK_PACKAGES)}, got {given['work_package']!r}")
+        out["work_package"] = given["work_package"]
     if "name" in given:
         name = given["name"]
         if not isinstance(name, str) or not name.strip() or len(name) > 200:
@@ -522,6 +532,8 @@ def generate(robots: int, tasks: int, seed: int, layout: str = "block", **knobs:
     fleet = _fleet(rng, robots)
     pools = {k: np.array([i for i, r in enumerate(fleet) if meets_fixed(r["capabilities"], t.fixed)], dtype=int) for k, t in TASK_TYPES.items()}
     available = {k for k, pool in pools.items() if len(pool)}
+    if kn.work_package == "chains":
+        available &= CHAIN_TYPES
     storeys = kn.storeys if kn.storeys is not None else int(rng.integers(1, 4))
     wind = kn.wind_m_s if kn.wind_m_s is not None else _draw(rng, 2.0, 8.0, 0.5)
     gust = _round(1.5 * wind, 0.5)
