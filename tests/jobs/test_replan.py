@@ -168,3 +168,18 @@ def test_changes_reject_duplicates_and_unknown_fields():
         Changes(offline_robots=["A", "A"])
     with pytest.raises(ValidationError, match="Extra inputs"):
         Changes.model_validate({"teleport": ["A"]})
+
+
+def test_an_in_progress_task_stays_with_the_robot_on_its_cell_and_goes_on_at_once(planned):
+    snapshot, result = planned
+    t3 = slot(result, "T3")
+    at = t3["start"] + 1  # T3 half done
+    new = replan_scenario(snapshot, result, at)
+    again = run_plan(new.scenario, PlanOptions(seed=0)).to_json()
+    assert again["status"] == "succeeded"
+    entry = slot(again, "T3")
+    assert entry["robot"] == t3["robot"] and entry["start"] == 0 and entry["end"] == t3["end"] - at
+    assert again["assignment"][t3["robot"]][0] == "T3"
+    # every candidate of the vote keeps it so: nobody else can take a half-done task over
+    for cand in again["votes"]["rounds"][0]["candidates"]:
+        assert [t3["robot"], "T3"] in cand["pairs"]

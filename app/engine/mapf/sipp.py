@@ -12,7 +12,9 @@ The path ends when the agent reaches its goal in the goal's **last** safe interv
 never ends): it then rests there for ever, as every agent of a lifelong plan does until its
 next goal. A* with the exact distance to the goal as the
 heuristic (consistent), ties to the larger time (deeper first), then the insertion order:
-deterministic. Complexity: O(S log S) for S (cell, interval) states reached.
+deterministic. The later safe intervals of a neighbour are pushed lazily, one at a time, so a
+cell many robots cross costs only the intervals the search needs. Complexity: O(S log S) for
+S (cell, interval) states reached.
 
 :func:`sipp` returns the cells of the path, one per time step from ``t0`` (the start cell at
 ``t0``) to the final arrival, or None when the goal cannot be reached with the others' paths
@@ -70,13 +72,49 @@ def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0
         raise ValueError(f"sipp: the start cell {start} is taken at time {t0}")
     best: dict[tuple[int, int], int] = {(start, k0): t0}
     parent: dict[tuple[int, int], tuple[int, int, int]] = {}
-    heap: list[tuple[int, int, int, int, int]] = [(t0 + h0, -t0, 0, start, k0)]
+    heap: list[tuple[int, ...]] = [(t0 + h0, -t0, 0, start, k0, -1, 0, 0)]
     counter = 0
     expanded = 0
     push, pop = heapq.heappush, heapq.heappop
+    agents = table.agents
+
+    def move(u: int, ku: int, g: int, v: int, k: int, hv: int) -> None:
+        """Arrive on v in its safe interval k or, failing that, in a later one; the intervals
+        after the first that works are pushed as one lazy continuation (so a move out of an
+        interval that never ends does not push every later interval of v)."""
+        nonlocal counter
+        us = res_starts.get(u, empty)
+        bu = _gap(us, res_ends.get(u, empty), ku)[1]
+        latest = bu + 1 if bu < FOREVER else FOREVER  # the last time step the move may arrive
+        next_u_start = us[ku] if ku < len(us) else FOREVER  # when someone enters u after this gap
+        vs, ve = res_starts.get(v, empty), res_ends.get(v, empty)
+        while k <= len(vs):
+            lo, hi = _gap(vs, ve, k)
+            if lo > latest:
+                return
+            t = g + 1 if g + 1 > lo else lo
+            if t <= hi and t <= latest and not (t == next_u_start and k > 0 and ve[k - 1] == t - 1
+                                                and agents[v][k - 1] == agents[u][ku]):  # a swap
+                key = (v, k)
+                if t < best.get(key, FOREVER):
+                    best[key] = t
+                    parent[key] = (u, ku, g)
+                    counter += 1
+                    push(heap, (t + hv, -t, counter, v, k, -1, 0, 0))
+                if k < len(vs):
+                    lo2 = _gap(vs, ve, k + 1)[0]
+                    if lo2 <= latest:
+                        counter += 1
+                        push(heap, (max(g + 1, lo2) + hv, -max(g + 1, lo2), counter, v, k + 1, u, ku, g))
+                return
+            k += 1
+
     while heap:
-        f, ng, _, u, ku = pop(heap)
-        g = -ng
+        f, ng, _, v0, k0_, cu, cku, cg = pop(heap)
+        if cu >= 0:  # a lazy continuation: v0's interval k0_ and later ones, from (cu, cku) at cg
+            move(cu, cku, cg, v0, k0_, int(h[v0]))
+            continue
+        u, ku, g = v0, k0_, -ng
         if best.get((u, ku), FOREVER) < g:
             continue
         expanded += 1
@@ -85,42 +123,14 @@ def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0
                 raise SippStopped("time_limit")
             if cancel is not None and cancel():
                 raise SippStopped("cancel")
-        us, ue = res_starts.get(u, empty), res_ends.get(u, empty)
-        bu = _gap(us, ue, ku)[1]
-        if u == goal and bu >= FOREVER:
+        if u == goal and _gap(res_starts.get(u, empty), res_ends.get(u, empty), ku)[1] >= FOREVER:
             if stats is not None:
                 stats["expanded"] = stats.get("expanded", 0) + expanded
             return _path((u, ku), g, parent, start, t0)
-        latest = bu + 1 if bu < FOREVER else FOREVER  # the last time step the move may arrive
-        next_u_start = us[ku] if ku < len(us) else FOREVER  # when someone enters u after this gap
         for v in neighbors[u]:
             hv = int(h[v])
-            if hv < 0:
-                continue
-            vs, ve, va = res_starts.get(v, empty), res_ends.get(v, empty), table.agents.get(v, empty)
-            k = bisect_left(vs, g + 2)  # the first safe interval of v that lasts beyond g + 1
-            while True:
-                lo, hi = _gap(vs, ve, k)
-                if lo > latest:
-                    break
-                t = g + 1 if g + 1 > lo else lo
-                if t <= hi and t <= latest:
-                    if t == next_u_start and k > 0 and ve[k - 1] == t - 1:
-                        # the agent leaving v at t − 1 enters u at t: a swap, refused
-                        if va[k - 1] == table.agents[u][ku]:
-                            k += 1
-                            if k > len(vs):
-                                break
-                            continue
-                    key = (v, k)
-                    if t < best.get(key, FOREVER):
-                        best[key] = t
-                        parent[key] = (u, ku, g)
-                        counter += 1
-                        push(heap, (t + hv, -t, counter, v, k))
-                k += 1
-                if k > len(vs):
-                    break
+            if hv >= 0:
+                move(u, ku, g, v, bisect_left(res_starts.get(v, empty), g + 2), hv)
     if stats is not None:
         stats["expanded"] = stats.get("expanded", 0) + expanded
     return None

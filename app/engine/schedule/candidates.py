@@ -173,6 +173,8 @@ def schedule_candidates(problem: ScheduleProblem, *, quality_floor: float = 0.99
     seconds = {"generate": round(time.perf_counter() - t0, 4)}
 
     merged: dict[Sequences, ScheduleCandidate] = {}
+    found = [(name, problem.pinned(seqs), fit) for name, seqs, fit in found]
+    ref = problem.pinned(ref)
     for name, seqs, fit in found:
         if seqs in merged:
             merged[seqs].generators.append(name)

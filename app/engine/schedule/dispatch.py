@@ -70,23 +70,29 @@ class _Builder:
         self.avail = p.ready.astype(np.float64).copy()
         self.last = np.full(p.n, -1, dtype=np.int64)
         self.end = np.zeros(p.m, dtype=np.float64)
+        self.release = np.zeros(p.m, dtype=np.float64)  # set when the task becomes ready
         self.scheduled = np.zeros(p.m, dtype=bool)
         self.is_ready = np.zeros(p.m, dtype=bool)
         self.missing = np.array([len(d) for d in p.deps], dtype=np.int64)
-        self.cell_free: dict[int, tuple[float, int]] = {}
+        cells, self.cell_of = np.unique(p.cells, return_inverse=True)
+        self.cell_of = self.cell_of.reshape(-1)
+        self.cell_end = np.full(len(cells), -np.inf)  # when the last task given out on the cell ends
+        self.cell_robot = np.full(len(cells), -1, dtype=np.int64)
         self.seqs: list[list[int]] = [[] for _ in range(p.n)]
         mean_d = float(p.duration.mean()) if p.m else 1.0
         best = np.where(p.best_score > 0, p.best_score, 1.0)
         self.penalty = fit * max(mean_d, 1.0) * (1.0 - p.score / best[None, :])  # (n, m)
         self.F = np.full((p.n, p.m), INF)
-        self.by_cell: dict[int, list[int]] = {}
-        for j, c in enumerate(p.cells.tolist()):
-            self.by_cell.setdefault(c, []).append(j)
+        self.by_cell: list[list[int]] = [[] for _ in range(len(cells))]
+        for j, c in enumerate(self.cell_of.tolist()):
+            self.by_cell[c].append(j)
         self._ready_list: list[int] = []
         for j in np.nonzero(self.missing == 0)[0].tolist():
             self._make_ready(j)
 
     def _make_ready(self, j: int) -> None:
+        deps = self.p.deps[j]
+        self.release[j] = max((self.end[d] for d in deps), default=0.0)
         self.is_ready[j] = True
         self._ready_list.append(j)
         self._column(j)
@@ -95,23 +101,19 @@ class _Builder:
         self._ready_list = [j for j in self._ready_list if not self.scheduled[j]]
         return self._ready_list
 
-    def _begin(self, rows: np.ndarray | slice, cols: np.ndarray, legs: np.ndarray) -> np.ndarray:
-        p = self.p
-        release = np.array([max((self.end[d] for d in p.deps[j]), default=0.0) for j in np.atleast_1d(cols)])
-        avail = self.avail[rows]
-        begin = np.maximum(avail.reshape(-1, 1) + legs, release[None, :])
-        for k, j in enumerate(np.atleast_1d(cols).tolist()):
-            gate = self.cell_free.get(int(p.cells[j]))
-            if gate is not None:
-                robots = np.arange(p.n)[rows].reshape(-1)
-                free_from = np.where(robots == gate[1], gate[0], gate[0] + 1.0)
-                begin[:, k] = np.maximum(begin[:, k], free_from)
-        return begin
+    def _begin(self, robots: np.ndarray, cols: np.ndarray, legs: np.ndarray) -> np.ndarray:
+        """(robots, cols): the earliest start of each task for each robot, appended to its sequence:
+        after its arrival, the task's release and, on a cell given out before, one step after that
+        task ends (at once for the robot that did it)."""
+        begin = np.maximum(self.avail[robots][:, None] + legs, self.release[cols][None, :])
+        c = self.cell_of[cols]
+        gate = self.cell_end[c][None, :] + (robots[:, None] != self.cell_robot[c][None, :])
+        return np.maximum(begin, gate)
 
     def _column(self, j: int) -> None:
         p = self.p
         leg = np.where(self.last >= 0, p.task_dist[np.maximum(self.last, 0), j], p.start_dist[:, j])
-        begin = self._begin(slice(None), np.array([j]), leg[:, None])[:, 0]
+        begin = self._begin(np.arange(p.n), np.array([j]), leg[:, None])[:, 0]
         self.F[:, j] = np.where(p.capable[:, j] & (leg < FAR), begin + p.duration[j], INF)
 
     def _row(self, i: int, cols: list[int]) -> None:
@@ -135,8 +137,9 @@ class _Builder:
         self.end[j] = finish
         self.scheduled[j] = True
         self.F[:, j] = INF
-        c = int(p.cells[j])
-        self.cell_free[c] = (finish, i)
+        c = int(self.cell_of[j])
+        self.cell_end[c] = finish
+        self.cell_robot[c] = i
         ready = self.ready()
         self._row(i, ready)
         for k in self.by_cell[c]:

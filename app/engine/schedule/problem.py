@@ -14,7 +14,9 @@ of tasks j and k. A pair that cannot be done is never scheduled (``capable`` is 
 the distances of such pairs are not used.
 
 Dependencies point to earlier columns' indices (``deps[j]``); a dependency that is already
-``done`` is met and left out. ``order`` is a topological order (dependencies first, then the
+``done`` is met and left out. A task ``in_progress`` whose cell an available robot that can
+do it stands on (a re-plan from the middle of the work) stays with that robot, as its first
+task (``first[i] = j``): nobody hands a half-set module over. ``order`` is a topological order (dependencies first, then the
 scenario order), ``succ[j]`` the tasks that wait for j.
 """
 
@@ -54,6 +56,7 @@ class ScheduleProblem:
     start_dist: np.ndarray  # (n, m) int64
     task_dist: np.ndarray  # (m, m) int64
     width: int = 0
+    first: dict[int, int] = field(default_factory=dict)  # robot row → its in-progress task, done first
     succ: list[list[int]] = field(default_factory=list)
     order: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
@@ -93,6 +96,19 @@ class ScheduleProblem:
 
     def xy(self, cell: int) -> tuple[int, int]:
         return int(cell % self.width), int(cell // self.width)
+
+    def pinned(self, seqs: tuple[tuple[int, ...], ...]) -> tuple[tuple[int, ...], ...]:
+        """``seqs`` with every robot's in-progress task (:attr:`first`) moved to the front."""
+        if not self.first:
+            return seqs
+        out = list(seqs)
+        for i, j in self.first.items():
+            if out[i][:1] != (j,) and j in out[i]:
+                out[i] = (j, *[x for x in out[i] if x != j])
+        return tuple(out)
+
+    def keeps_first(self, seqs: tuple[tuple[int, ...], ...]) -> bool:
+        return all(seqs[i][:1] == (j,) for i, j in self.first.items())
 
     # ------------------------------------------------------------------ derived figures
 
@@ -144,6 +160,14 @@ class ScheduleProblem:
         score = np.where(feasible, part.matrix.scores[np.ix_(np.array(rows, dtype=np.int64), np.array(cols, dtype=np.int64))]
                          if rows and m else np.zeros((len(rows), m)), 0.0)
         capable = feasible & (score > 0)
+        first: dict[int, int] = {}
+        on_cell = {tuple(robots[i].start): k for k, i in enumerate(rows)}
+        for k, j in enumerate(cols):
+            i = on_cell.get(tuple(tasks[j].location))
+            if tasks[j].status == "in_progress" and i is not None and capable[i, k] and i not in first:
+                first[i] = k
+                capable[:, k] = False
+                capable[i, k] = True
         deps = [tuple(col_of[part.index_of[d]] for d in tasks[j].depends_on if part.index_of[d] in col_of) for j in cols]
         ready_arr = np.array([(ready or {}).get(i, 0) for i in rows], dtype=np.int64)
         return cls(
@@ -154,7 +178,7 @@ class ScheduleProblem:
             duration=np.array([tasks[j].duration for j in cols], dtype=np.int64),
             priority=np.array([tasks[j].priority for j in cols], dtype=np.float64), deps=deps,
             capable=capable, score=np.where(capable, score, 0.0), start_dist=start_dist, task_dist=task_dist,
-            width=grid.width,
+            width=grid.width, first=first,
         )
 
 

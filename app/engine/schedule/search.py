@@ -136,6 +136,8 @@ def improve(problem: ScheduleProblem, seqs: Sequences, *, floor: float = 0.0, ma
                 return seqs, timing, evals
             if floor > 0 and _total(problem, cand) < floor - 1e-9:
                 continue
+            if problem.first and not problem.keeps_first(cand):
+                continue
             evals += 1
             t2 = evaluate(problem, cand)
             if not t2.feasible:
