@@ -31,7 +31,10 @@ estimated start is earlier takes the cell from a robot that has not started ther
 then waits aside). A robot resting on a cell someone needs — done with its work, or waiting
 for another cell — is sent to the nearest **parking** cell that is nobody's goal (and, where
 possible, no pending task's cell). If a prioritized search finds no path because resting
-robots wall it in, those robots are parked off the robot's shortest path and it tries again.
+robots wall it in, those robots are parked off the robot's shortest path and it tries again;
+a path much longer than the shortest one (:data:`DETOUR_STEPS`, :data:`DETOUR_SHARE`) asks
+the robots on the shortest one that are only waiting (for dependencies or a cell, or with
+nothing left to do) to step aside the same way.
 
 **Failure** is never silent: a plan that cannot go on (a goal that stays unreachable, the
 time limit, a cycle of robots waiting for each other's cells) stops with a
@@ -61,6 +64,8 @@ Cell = tuple[int, int]
 Mode = Literal["auto", "joint", "prioritized"]
 MODES = ("auto", "joint", "prioritized")
 UNBLOCK_TRIES = 3
+DETOUR_STEPS = 4  # a path this many steps longer than the shortest one …
+DETOUR_SHARE = 0.25  # … and by this share of its length asks waiting robots on the way to step aside
 
 
 @dataclass(frozen=True)
@@ -177,6 +182,7 @@ class _Lifelong:
         self.free: dict[int, int] = {r: 0 for r in self.agents}  # when its last task ended
         self.started: dict[int, int | None] = {r: None for r in self.agents}
         self.stalled: set[int] = set()  # robots whose goal is walled in by robots at work: re-tried at every event
+        self.staged: dict[int, int] = {}  # robot → the cell it waits next to
         self.waiting: dict[int, list[int]] = {}
         self.table = Reservations()
         for r in self.agents:
@@ -253,6 +259,7 @@ class _Lifelong:
         if waiting:
             r = min(waiting, key=lambda r: (self.visit(r).order, r))  # type: ignore[union-attr]
             waiting.remove(r)
+            self.staged.pop(r, None)
             self._set_goal(r, cell, 1)
 
     def _needs(self, r: int, cell: int) -> bool:
@@ -276,16 +283,55 @@ class _Lifelong:
             vo, vr = self.visit(o), self.visit(r)
             assert vo is not None and vr is not None
             if self._has_started(o, t) or (vo.order, o) <= (vr.order, r):
-                self._wait_for(r, want)
+                self._wait_for(r, want, t)
                 return
-            self._wait_for(o, want)  # o yields: it waits aside for its turn
+            self._set_goal(r, want, 1)
+            self._wait_for(o, want, t)  # o yields: it waits next to the cell for its turn
+            return
         self._park(o, t, avoid=())
         self._set_goal(r, want, 1)
 
-    def _wait_for(self, r: int, cell: int) -> None:
+    def _wait_for(self, r: int, cell: int, t: int) -> None:
+        """Robot r waits for ``cell``: in the queue of the cell, on a *staging* cell next to it
+        (the nearest free cell that is nobody's goal, preferably no pending task's), so it can
+        enter as soon as the cell is handed over to it."""
         line = self.waiting.setdefault(cell, [])
         if r not in line:
             line.append(r)
+        if self.staged.get(r) == cell and self.goal[r] != cell:
+            return
+        stage = self._near(cell, exclude=self.goal[r])
+        if stage is None:
+            return  # nowhere to stage: it waits where it is
+        self.staged[r] = cell
+        if self.goal[r] == stage:
+            return
+        if self.record is not None:
+            self.record.parked.append({"robot": self.names[r], "from": list(self.grid.xy(self.position(r, t))),
+                                       "to": list(self.grid.xy(stage)), "for": list(self.grid.xy(cell))})
+        self._set_goal(r, stage, 1)
+
+    def _near(self, cell: int, exclude: int) -> int | None:
+        """The nearest free cell to ``cell`` (breadth-first on the grid) that is nobody's goal but
+        ``exclude``'s, preferably no pending task's cell; None if there is none within 64 cells."""
+        seen = {cell}
+        frontier = deque([(cell, 0)])
+        fallback = None
+        while frontier:
+            u, d = frontier.popleft()
+            if d > 64:
+                break
+            for v in self.neighbors[u]:
+                if v in seen:
+                    continue
+                seen.add(v)
+                free = v not in self.owner or v == exclude
+                if free and self.pending_cells.get(v, 0) == 0:
+                    return v
+                if free and fallback is None:
+                    fallback = v
+                frontier.append((v, d + 1))
+        return fallback
 
     def start_of(self, r: int, v: Visit) -> int | None:
         """When robot r's visit v starts on the current paths (None: not on its way to the cell yet,
@@ -298,9 +344,11 @@ class _Lifelong:
     def _park(self, o: int, t: int, avoid: Sequence[int]) -> None:
         """Send robot o to a parking cell: the nearest (breadth-first, around robots resting for
         ever) free cell that is nobody's goal and not in ``avoid``, preferably no pending task's
-        cell; if robots hem it in, the nearest such cell by grid distance."""
+        cell when o has nothing left to do (it may stay there long), any such cell otherwise
+        (it comes back soon); if robots hem it in, the nearest such cell by grid distance."""
         here = self.position(o, t)
         avoid_set = set(avoid)
+        settle = self.visit(o) is None
 
         def usable(c: int) -> bool:
             return c != here and c not in self.owner and c not in avoid_set
@@ -317,7 +365,7 @@ class _Lifelong:
                 rest = self.table.rests(v)
                 if rest is not None and rest != o:
                     continue
-                if usable(v) and self.pending_cells.get(v, 0) == 0:
+                if usable(v) and (not settle or self.pending_cells.get(v, 0) == 0):
                     choice = v
                     break
                 frontier.append(v)
@@ -394,9 +442,29 @@ class _Lifelong:
                 return
             self.stalled.add(r)
             return
+        extra = len(cells) - 1 - int(self.heuristic(goal)[here])
+        if tries > 0 and extra > DETOUR_STEPS and extra > DETOUR_SHARE * (len(cells) - 1):
+            # a long way round robots that only wait: ask them to step aside, then plan again
+            line, blockers = self._blockers(r, here, goal, t)
+            blockers = [q for q in blockers if q not in protect and self._can_yield(q)]
+            if blockers:
+                self.table.restore(r, t, dropped)
+                for q in blockers:
+                    self._park(q, t, avoid=line)
+                self._drain(t, stats, protect | {r}, tries - 1)
+                self._sipp_one(r, t, stats, 0, protect)
+                return
         self.stalled.discard(r)
         self.table.add_path(r, cells, t)
         self._commit(r, t, cells)
+
+    def _can_yield(self, q: int) -> bool:
+        """Whether a resting robot may step aside for a detour: it has nothing left to do, is not
+        at its next task's cell (waiting for a cell, parked), or that task waits for dependencies."""
+        v = self.visit(q)
+        if v is None or self.goal[q] != self.grid.cell_id(v.cell) or q in self.stalled:
+            return True
+        return v.task not in self.release
 
     def _blockers(self, r: int, here: int, goal: int, t: int) -> tuple[list[int], list[int]]:
         """A shortest path from ``here`` to ``goal`` around the robots at work (breadth-first), and
