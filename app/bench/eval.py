@@ -118,7 +118,7 @@ def canned_model(fake_llm: Any) -> Any:
 
 def _command_line(ctx: click.Context) -> str:
     """The command as given: every option set on the command line, in declaration order."""
-    words = ctx.command_path.split() or ["hvbta", "bench", "eval"]
+    words = ["hvbta", *ctx.command_path.split()[1:]]  # the program name as installed
     for param in ctx.command.params:
         if not isinstance(param, click.Option) or param.name is None:
             continue
