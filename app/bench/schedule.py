@@ -55,10 +55,10 @@ def compare(doc: dict[str, Any], *, time_limit_s: float, rounds: bool, cpsat_max
             family: str = "", seed: int = 0) -> dict[str, Any]:
     """One row: the plan, the rounds, the dispatcher and (small sites) CP-SAT on ``doc``."""
     from app.bench.cpsat import solve_cpsat
-    from app.engine.pipeline import PlanOptions, path_grid, run_plan
+    from app.engine.pipeline import PlanOptions, run_plan
     from app.engine.profiles import load_scenario
-    from app.engine.schedule.dispatch import dispatcher_timing
     from app.engine.schedule.continuous import ContinuousAssignment
+    from app.engine.schedule.dispatch import dispatcher_timing
 
     sc = load_scenario(doc)
     t0 = time.perf_counter()

@@ -54,9 +54,21 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from scipy.sparse.csgraph import connected_components
 
-from .allocation import GENERATORS, Candidate, CandidateOptions, RoundProblem, generate_candidates
+from .allocation import (
+    GENERATORS,
+    Candidate,
+    CandidateOptions,
+    RoundProblem,
+    generate_candidates,
+)
 from .mapf.grid import Grid
-from .profiles import BooleanRequirement, NumberRequirement, OrdinalRequirement, Scenario, SetRequirement
+from .profiles import (
+    BooleanRequirement,
+    NumberRequirement,
+    OrdinalRequirement,
+    Scenario,
+    SetRequirement,
+)
 from .suitability import SuitabilityMatrix, describe_requirement
 from .voting import (
     DEFAULT_GRADE_BANDS,
@@ -65,7 +77,6 @@ from .voting import (
     MethodResult,
     VotingParams,
     hybrid,
-    ranking_text,
     run_methods,
 )
 
@@ -238,11 +249,7 @@ class AssignmentResult:
             "deferred": rnd.deferred,
             "candidates": cands,
             "methods": {name: res.to_json(ids, digits) for name, res in rnd.methods.items()},
-            "hybrid": {"ranking": list(h.ranking), "scores": [round(float(s), digits) for s in h.scores],
-                       "tiers": [list(t) for t in h.tiers], "ranking_text": ranking_text(h.tiers),
-                       "winner": h.winner, "agreement": round(h.agreement, digits), "agreeing": list(h.agreeing),
-                       "kendall_w": round(h.kendall_w, digits), "margin": round(h.margin, digits),
-                       "adjudication": rnd.adjudication},
+            "hybrid": h.to_json(digits, adjudication=rnd.adjudication),
             "winner": rnd.winner,
             "decided_by": rnd.decided_by,
             "pairs": [{"robot": R[i], "task": T[j], "suitability": round(float(self.scores[i, j]), digits)}

@@ -45,12 +45,25 @@ from typing import Any, Literal, Protocol, runtime_checkable
 
 from pydantic import Field
 
-from .assignment import Adjudicator, AssignmentResult, AssignOptions, Matcher, assign, participants
+from .assignment import (
+    Adjudicator,
+    AssignmentResult,
+    AssignOptions,
+    Matcher,
+    assign,
+    participants,
+)
 from .mapf.grid import Grid
 from .mapf.validate import Validation, validate_paths
 from .profiles import Scenario
 from .schedule import Job, PathFailure, PathPlan, plan_paths
-from .schedule.continuous import ContinuousAssignment, ContinuousPaths, assign_continuous, check_schedule, plan_continuous_paths
+from .schedule.continuous import (
+    ContinuousAssignment,
+    ContinuousPaths,
+    assign_continuous,
+    check_schedule,
+    plan_continuous_paths,
+)
 from .schedule.metrics import plan_metrics
 from .schedule.problem import ScheduleProblem
 from .suitability import SuitabilityMatrix, compute_suitability

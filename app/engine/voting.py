@@ -355,6 +355,14 @@ class HybridResult:
     def tiers(self) -> tuple[tuple[int, ...], ...]:
         return tiers_of(self.levels, self.ranking)
 
+    def to_json(self, digits: int = 4, **extra: Any) -> dict[str, Any]:
+        """``ranking``, ``scores``, ``tiers``, ``ranking_text``, ``winner``, ``agreement`` (and the
+        ``agreeing`` methods), ``kendall_w``, ``margin``, then ``extra``."""
+        return {"ranking": list(self.ranking), "scores": [round(float(s), digits) for s in self.scores],
+                "tiers": [list(t) for t in self.tiers], "ranking_text": ranking_text(self.tiers),
+                "winner": self.winner, "agreement": round(self.agreement, digits), "agreeing": list(self.agreeing),
+                "kendall_w": round(self.kendall_w, digits), "margin": round(self.margin, digits), **extra}
+
 
 def kendall_w(levels: list[np.ndarray]) -> float:
     """Kendall's W of weak orders (``levels``: 0 = best), with the correction for ties."""

@@ -13,11 +13,10 @@ import pytest
 
 from app.engine.assignment import Adjudication
 from app.engine.mapf.grid import Grid
-from app.engine.pipeline import STAGES, PlanCancelled, PlanOptions, run_plan
+from app.engine.pipeline import STAGES, PlanCancelled, PlanOptions, path_grid, run_plan
 from app.engine.profiles import load_scenario, read_scenario_file
-from app.engine.schedule.dispatch import dispatcher_timing
 from app.engine.schedule.continuous import assign_continuous
-from app.engine.pipeline import path_grid
+from app.engine.schedule.dispatch import dispatcher_timing
 from app.engine.suitability import compute_suitability
 from tests.conftest import TABLE_1
 from tests.engine.test_pipeline import CONSTRUCTION, check_plan, site, welder_and_fitter

@@ -16,8 +16,20 @@ from app.engine.mapf.grid import Grid
 from app.engine.pipeline import path_grid
 from app.engine.profiles import load_scenario
 from app.engine.schedule.candidates import REFERENCE, repair, schedule_candidates
-from app.engine.schedule.decision import ballots, decide, decision_json, explain, reasons
-from app.engine.schedule.dispatch import GENERATORS, RULES, dispatcher_timing, epoch_matcher, list_schedule
+from app.engine.schedule.decision import (
+    ballots,
+    decide,
+    decision_json,
+    explain,
+    reasons,
+)
+from app.engine.schedule.dispatch import (
+    GENERATORS,
+    RULES,
+    dispatcher_timing,
+    epoch_matcher,
+    list_schedule,
+)
 from app.engine.schedule.metrics import lower_bound, robot_figures
 from app.engine.schedule.problem import ScheduleProblem
 from app.engine.schedule.search import critical_chain, improve

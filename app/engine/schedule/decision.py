@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from ..assignment import Adjudication, AdjudicationRequest, Adjudicator
-from ..voting import HybridResult, MethodResult, VotingParams, hybrid, ranking_text, run_methods
+from ..voting import HybridResult, MethodResult, VotingParams, hybrid, run_methods
 from .candidates import CandidateSet, ScheduleCandidate
 from .problem import ScheduleProblem
 
@@ -261,11 +261,7 @@ def decision_json(decision: ScheduleDecision, digits: int = 4) -> dict[str, Any]
         "deferred": [],
         "candidates": cands,
         "methods": {name: res.to_json(ids, digits) for name, res in decision.methods.items()},
-        "hybrid": {"ranking": list(h.ranking), "scores": [round(float(s), digits) for s in h.scores],
-                   "tiers": [list(t) for t in h.tiers], "ranking_text": ranking_text(h.tiers),
-                   "winner": h.winner, "agreement": round(h.agreement, digits), "agreeing": list(h.agreeing),
-                   "kendall_w": round(h.kendall_w, digits), "margin": round(h.margin, digits),
-                   "adjudication": decision.adjudication},
+        "hybrid": h.to_json(digits, adjudication=decision.adjudication),
         "winner": decision.winner,
         "decided_by": decision.decided_by,
         "explanation": decision.explanation,
