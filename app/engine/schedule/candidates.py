@@ -15,8 +15,9 @@
 3. **Local search** (:func:`~.search.improve`) on the ``improve_best`` fastest of them, kept
    as further candidates (``"+ local search"``).
 
-Equal schedules are merged (their generators listed together). Candidates other than the
-reference are ordered by makespan, then total suitability; ids follow that order.
+Equal schedules are merged (their generators listed together); a schedule no better than the
+reference in makespan nor in total suitability is dropped (``stats.dominated``). Candidates
+other than the reference are ordered by makespan, then total suitability; ids follow that order.
 
 Budget: the local search's evaluations scale down with the number of tasks
 (:func:`search_budget`), so large sites stay fast; ``deadline`` stops everything but the
@@ -211,6 +212,11 @@ def schedule_candidates(problem: ScheduleProblem, *, quality_floor: float = 0.99
 
     reference = merged[ref]
     rest = sorted((c for s, c in merged.items() if s != ref), key=lambda c: (c.makespan, -c.total, c.generators[0]))
+    dominated = [c for c in rest if c.makespan >= reference.makespan and c.total <= reference.total]
+    if dominated:  # no better than the reference on time or fit: nothing to vote for
+        stats["dominated"] = [", ".join(c.generators) for c in dominated]
+        gone = {id(c) for c in dominated}
+        rest = [c for c in rest if id(c) not in gone]
     out = [reference, *rest]
     for k, c in enumerate(out):
         c.id = k
