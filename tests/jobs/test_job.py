@@ -89,7 +89,7 @@ def test_progress_is_written_at_a_bounded_rate(jobs_api_sqlite: Api, ctx: Worker
         elapsed = time.monotonic() - started
     finally:
         event.remove(ctx.engine, "before_cursor_execute", count)
-    assert len(events) > 20  # 13 rounds: start, round, round_end… events
+    assert len(events) > 20  # the stages' start and end, and a window event per re-planning event
     assert len(writes) <= elapsed / 0.2 + 2, (len(writes), elapsed)
     row = lease.read(ctx.engine, plan_id)
     assert row["status"] == "succeeded" and row["attempts"] == 1

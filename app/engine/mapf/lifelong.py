@@ -606,7 +606,6 @@ class _Lifelong:
     def run(self, progress: Callable[[dict[str, Any]], None] | None) -> None:
         t = 0
         self.event(0, first=True)
-        last_report = self.clock()
         while len(self.task_end) < self.total_tasks:
             nxt = self._next_time(t)
             if nxt is None:
@@ -625,8 +624,7 @@ class _Lifelong:
                 if self.visit(r) is not None:
                     self.desire(r, t)
             self.event(t)
-            if progress is not None and self.clock() - last_report >= 0.5:
-                last_report = self.clock()
+            if progress is not None:
                 progress({"event": "window", "time": t, "done": len(self.task_end), "tasks": self.total_tasks})
 
     def _stuck(self, t: int) -> LifelongFailure:
