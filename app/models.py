@@ -29,6 +29,7 @@ from sqlalchemy import JSON, DateTime, Index, LargeBinary, String, Text, UniqueC
 from sqlalchemy.dialects.postgresql import JSONB
 from sqlmodel import Field, SQLModel
 
+from app.engine.capabilities import KINDS, AttributeBase, KindForm, KindName
 from app.engine.pipeline import PlanOptions
 from app.engine.profiles import AttributeSpec, Cell, RobotSpec, SiteSpec, TaskSpec
 from app.engine.replan import Changes
@@ -518,12 +519,27 @@ class Caller(BaseModel):
 
 
 class AttributeInfo(BaseModel):
-    """One attribute a site knows (a default or one the site declares), as the rules read it."""
+    """One attribute a site knows (a default or one the site declares), as the rules read it:
+    its kind's parameters, the physical range of a number, a hint in words and the controls
+    the dashboard's forms use for it (all from the kind, :mod:`app.engine.capabilities`)."""
 
     name: str
-    kind: Literal["number", "ordinal", "set", "boolean", "text"]
+    kind: KindName
     description: str
     unit: str | None = Field(description="number: the unit values are converted to (declared, or from the name).")
     levels: list[str] | None = Field(description="ordinal: the levels, lowest first.")
     values: list[str] | None = Field(description="set: the closed list of allowed names, if declared.")
+    min: float | None = Field(description="number: the smallest possible value (in `unit`); values and bounds below it are refused.")
+    max: float | None = Field(description="number: the largest possible value (in `unit`), if any.")
+    hint: str = Field(description="What a value looks like, in words (`number, in kg, ≥ 0`).")
+    form: KindForm = Field(description="The controls of a capability value and of a requirement on this attribute.")
     declared: bool = Field(description="Declared by the site (true) or one of the defaults (false).")
+
+    @classmethod
+    def of(cls, name: str, spec: AttributeBase, *, declared: bool) -> AttributeInfo:
+        """The description of attribute ``name`` (as the site's vocabulary holds it) by its kind."""
+        kind = KINDS[spec.kind]
+        params: dict[str, Any] = {"unit": None, "levels": None, "values": None, "min": None, "max": None}
+        params.update(kind.info(spec))
+        return cls(name=name, kind=spec.kind, description=spec.description, hint=kind.hint(spec), form=kind.form(spec),
+                   declared=declared, **params)

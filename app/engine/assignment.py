@@ -56,8 +56,9 @@ from scipy.sparse.csgraph import connected_components
 
 from .allocation import GENERATORS, Candidate, CandidateOptions, RoundProblem, generate_candidates
 from .mapf.grid import Grid
-from .profiles import BooleanRequirement, NumberRequirement, OrdinalRequirement, Scenario, SetRequirement
-from .suitability import SuitabilityMatrix, describe_requirement
+from .capabilities import kind_of
+from .profiles import Scenario
+from .suitability import SuitabilityMatrix
 from .voting import (
     DEFAULT_GRADE_BANDS,
     METHODS,
@@ -528,36 +529,22 @@ def _request(r: int, first: Candidate, second: Candidate, results: dict[str, Met
 # --------------------------------------------------------------------------- reasons
 
 
-def _best_text(req: Any, values: list[Any]) -> str:
-    """What the best available robot has for requirement ``req`` (values of the active robots)."""
-    stated = [v for v in values if v is not None]
-    if isinstance(req, NumberRequirement):
-        if not stated:
-            return f"no robot states {req.attribute}"
-        if req.min is not None and (req.max is None or max(stated) < req.min):
-            return f"the strongest robot has {max(stated):.6g} {req.unit or ''}".rstrip()
-        return f"the lowest robot has {min(stated):.6g} {req.unit or ''}".rstrip()
-    if isinstance(req, OrdinalRequirement):
-        if not stated:
-            return f"no robot states {req.attribute}"
-        if req.min is not None and max(stated) < req.min:
-            return f"the best robot has {req.levels[max(stated)]}"
-        return f"the lowest robot has {req.levels[min(stated)]}"
-    if isinstance(req, SetRequirement):
-        have = frozenset().union(*[v for v in stated]) if stated else frozenset()
-        parts = []
-        if req.all_of - have:
-            parts.append(f"no robot has {', '.join(sorted(req.all_of - have))}")
-        if req.any_of and not req.any_of & have:
-            parts.append(f"no robot has any of {', '.join(sorted(req.any_of))}")
-        return "; ".join(parts) or "no robot combines them"
-    if isinstance(req, BooleanRequirement):
-        return f"no robot has {req.attribute} = {str(req.equals).lower()}"
-    return ""
+def closest(matrix: SuitabilityMatrix, rows: Sequence[int], cols: Sequence[int]) -> list[tuple[int, int]]:
+    """The cells of ``rows`` × ``cols`` from the closest to passing: fewest failed hard requirements
+    first, then the smallest normalised shortfall (:meth:`SuitabilityMatrix.shortfall`: how far the
+    failed ones miss, by their kinds' margins), then the order of ``rows``, then of ``cols``."""
+    r = np.asarray(rows, dtype=np.int64)
+    c = np.asarray(cols, dtype=np.int64)
+    fails = matrix.hard_failures[np.ix_(r, c)].ravel()
+    short = matrix.shortfall(r, c).ravel()
+    order = np.lexsort((np.arange(len(fails)), short, fails))
+    return [(int(r[k // len(c)]), int(c[k % len(c)])) for k in order]
 
 
 def task_reason(scenario: Scenario, matrix: SuitabilityMatrix, j: int, active: Sequence[int]) -> str:
-    """Why no available robot can do task ``j`` (requirements, reachability or offline robots)."""
+    """Why no available robot can do task ``j``: no robot available; none that could reaches it;
+    each hard requirement no robot meets, with what the best robot has; else the three
+    :func:`closest` robots and what each fails. Offline robots that could do it are named."""
     robots = scenario.robots
     task = scenario.tasks[j]
     offline = [r.name for i, r in enumerate(robots) if r.status != "available" and matrix.feasible[i, j]]
@@ -575,13 +562,13 @@ def task_reason(scenario: Scenario, matrix: SuitabilityMatrix, j: int, active: S
     for name, ok in passes.items():
         req = scenario.requirements[j][name]
         if req.hard and not ok.any():
+            kind = kind_of(req)
             values = [scenario.capabilities[i].get(name) for i in rows]
-            lone.append(f"needs {name} {describe_requirement(req)}; {_best_text(req, values)}")
+            lone.append(f"needs {name} {kind.describe(req)}; {kind.best(req, values)}")
     if lone:
         return "; ".join(lone) + suffix
-    fails = matrix.hard_failures[rows, j]
-    closest = [int(rows[k]) for k in np.argsort(fails, kind="stable")[:3]]
-    texts = [f"'{robots[i].name}' {_why_not(matrix.cell(i, j))}" for i in closest]
+    nearest = [i for i, _ in closest(matrix, rows, [j])[:3]]
+    texts = [f"'{robots[i].name}' {_why_not(matrix.cell(i, j))}" for i in nearest]
     return "no robot meets all its hard requirements: " + "; ".join(texts) + suffix
 
 
@@ -597,6 +584,9 @@ def _why_not(cell: dict[str, Any]) -> str:
 
 def _robot_reason(scenario: Scenario, matrix: SuitabilityMatrix, i: int, open_tasks: list[int], feasible_row: np.ndarray,
                   round_of: dict[int, int]) -> str:
+    """Why available robot ``i`` got no task: none open; it cannot reach any it could do; it meets no
+    task's requirements (naming the :func:`closest` task and what it fails there); or every task it
+    can do went to another robot."""
     tasks = scenario.tasks
     if not open_tasks:
         return "no tasks to do"
@@ -606,8 +596,7 @@ def _robot_reason(scenario: Scenario, matrix: SuitabilityMatrix, i: int, open_ta
             return "cannot reach any task it could do"
         if matrix.scenario is None:
             return "meets no task's requirements"
-        cols = np.array(open_tasks, dtype=np.int64)
-        j = int(cols[int(np.argmin(matrix.hard_failures[i, cols]))])
+        _, j = closest(matrix, [i], open_tasks)[0]
         return f"meets no task's requirements (closest: '{tasks[j].name}': {_why_not(matrix.cell(i, j))})"
     done_by_others = [tasks[j].name for j in can if j in round_of]
     if done_by_others:

@@ -4,25 +4,24 @@ This module is the one schema of the project: the API, the CLI and the engine al
 validate with it.
 
 *Attributes* are typed. A robot's Capability Profile maps attribute names to values,
-a task's Task Description maps attribute names to requirements:
-
-==========  ===============================  =============================================
-kind        capability value                 requirement
-==========  ===============================  =============================================
-number      ``500`` or ``"0.5 t"`` (converted  ``{"min": 400, "max": "1 t"}``; a bare value
-            to the attribute's unit)          means ``min``
-ordinal     one of the declared levels         ``{"min": "flat"}``, ``{"max": …}``,
-                                              ``{"equals": …}``; a bare level means ``min``
-set         a list of names                    ``{"all_of": […], "any_of": […],
-                                              "none_of": […]}``; a bare list means ``all_of``
-boolean     ``true`` / ``false``               ``{"equals": true}`` or a bare boolean
-text        free text                          any value: the rules cannot judge it
-==========  ===============================  =============================================
+a task's Task Description maps attribute names to requirements. An attribute's *kind*
+(number, ordinal, set, boolean, text: :mod:`app.engine.capabilities`, one module each)
+parses both and states their form: a number ``500`` or ``"0.5 t"`` against
+``{"min": 400, "max": "1 t"}``, an ordinal level against ``{"min": "flat"}``, a list of
+names against ``{"all_of": […], "any_of": […], "none_of": […]}``, a boolean against
+``{"equals": true}``; a bare requirement value means the kind's first key (``min``,
+``all_of``, ``equals``).
 
 Every requirement may add ``"hard": false`` (a soft preference; hard is the default)
 and ``"weight": w`` (w > 0, default 1). A requirement on an attribute that nobody
 declared, or on a ``text`` attribute, is kept as an :class:`UndeterminedRequirement`:
 the rules cannot judge it and the LLM stage is asked about exactly that component.
+
+Quantities have their physical range: every default number attribute is ≥ 0 (masses,
+lengths, speeds, durations, forces, percentages); a declared number attribute has the
+range its ``min``/``max`` give, if any (a declaration replaces the default of the same
+name entirely). A capability value or a requirement bound outside the range is refused
+(``payload_kg: -500 kg is impossible: must be ≥ 0 kg``).
 
 The default vocabulary (:data:`DEFAULT_ATTRIBUTES`) covers common construction-robot
 traits; a scenario's ``attributes`` section declares more or redefines one (e.g. its
@@ -38,7 +37,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -53,8 +52,19 @@ from pydantic import (
 )
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
+from .capabilities import KINDS, AttributeBase, Requirement
+from .capabilities import AttributeSpec as AttributeSpec
+from .capabilities.boolean import BooleanAttribute
+from .capabilities.boolean import BooleanRequirement as BooleanRequirement
+from .capabilities.number import NumberAttribute
+from .capabilities.number import NumberRequirement as NumberRequirement
+from .capabilities.ordinal import OrdinalAttribute
+from .capabilities.ordinal import OrdinalRequirement as OrdinalRequirement
+from .capabilities.sets import SetAttribute
+from .capabilities.sets import SetRequirement as SetRequirement
+from .capabilities.text import TextAttribute, undetermined
+from .capabilities.text import UndeterminedRequirement as UndeterminedRequirement
 from .mapf.formats import FormatError, parse_movingai_map
-from .units import UnitError, canonical_unit, parse_quantity, unit_from_name
 
 DEFAULT_MAX_GRID_SIDE = 2048
 Cell = tuple[int, int]
@@ -62,73 +72,15 @@ Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max
 
 # --------------------------------------------------------------------------- attributes
 
-
-class _AttributeBase(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-    description: str = ""
+ATTRIBUTE_KINDS = tuple(KINDS)
 
 
-class NumberAttribute(_AttributeBase):
-    """A quantity; ``unit`` defaults to the unit the name ends in (``reach_m``)."""
-
-    kind: Literal["number"] = "number"
-    unit: str | None = None
-
-    @field_validator("unit")
-    @classmethod
-    def _known_unit(cls, value: str | None) -> str | None:
-        if value is None or value == "":
-            return None
-        try:
-            return canonical_unit(value)
-        except UnitError as exc:
-            raise ValueError(str(exc)) from None
+def _num(unit: str, description: str) -> NumberAttribute:
+    """A default quantity: never negative."""
+    return NumberAttribute(unit=unit, min=0, description=description)
 
 
-class OrdinalAttribute(_AttributeBase):
-    """Ordered levels, lowest first (``fixed < flat < uneven < rough``)."""
-
-    kind: Literal["ordinal"] = "ordinal"
-    levels: list[Annotated[str, Field(min_length=1)]] = Field(min_length=2)
-
-    @field_validator("levels")
-    @classmethod
-    def _unique(cls, value: list[str]) -> list[str]:
-        lowered = [v.lower() for v in value]
-        if len(set(lowered)) != len(lowered):
-            raise ValueError("levels must be distinct")
-        return value
-
-
-class SetAttribute(_AttributeBase):
-    """A set of names (tools, sensors, certifications). ``values``, if given, is closed."""
-
-    kind: Literal["set"] = "set"
-    values: list[str] | None = None
-
-
-class BooleanAttribute(_AttributeBase):
-    kind: Literal["boolean"] = "boolean"
-
-
-class TextAttribute(_AttributeBase):
-    """Free text: never judged by the rules."""
-
-    kind: Literal["text"] = "text"
-
-
-AttributeSpec = Annotated[
-    Union[NumberAttribute, OrdinalAttribute, SetAttribute, BooleanAttribute, TextAttribute],
-    Field(discriminator="kind"),
-]
-ATTRIBUTE_KINDS = ("number", "ordinal", "set", "boolean", "text")
-
-
-def _num(unit: str | None, description: str) -> NumberAttribute:
-    return NumberAttribute(unit=unit, description=description)
-
-
-DEFAULT_ATTRIBUTES: dict[str, NumberAttribute | OrdinalAttribute | SetAttribute | BooleanAttribute | TextAttribute] = {
+DEFAULT_ATTRIBUTES: dict[str, AttributeBase] = {
     "payload_kg": _num("kg", "Largest load the robot can carry or lift."),
     "reach_m": _num("m", "Horizontal reach of the arm, boom or tool."),
     "lift_height_m": _num("m", "Highest point the robot can place a load."),
@@ -152,210 +104,45 @@ DEFAULT_ATTRIBUTES: dict[str, NumberAttribute | OrdinalAttribute | SetAttribute 
     "notes": TextAttribute(description="Anything else, in words."),
 }
 
-# --------------------------------------------------------------------------- requirements
-
-
-@dataclass(frozen=True)
-class NumberRequirement:
-    attribute: str
-    min: float | None
-    max: float | None
-    unit: str | None
-    hard: bool = True
-    weight: float = 1.0
-
-
-@dataclass(frozen=True)
-class OrdinalRequirement:
-    """Level indices into the attribute's ``levels``; ``min``/``max`` inclusive."""
-
-    attribute: str
-    min: int | None
-    max: int | None
-    levels: tuple[str, ...]
-    hard: bool = True
-    weight: float = 1.0
-
-
-@dataclass(frozen=True)
-class SetRequirement:
-    attribute: str
-    all_of: frozenset[str] = frozenset()
-    any_of: frozenset[str] = frozenset()
-    none_of: frozenset[str] = frozenset()
-    hard: bool = True
-    weight: float = 1.0
-
-
-@dataclass(frozen=True)
-class BooleanRequirement:
-    attribute: str
-    equals: bool = True
-    hard: bool = True
-    weight: float = 1.0
-
-
-@dataclass(frozen=True)
-class UndeterminedRequirement:
-    """A requirement the rules cannot judge; ``reason`` says why."""
-
-    attribute: str
-    raw: Any
-    reason: str
-    hard: bool = True
-    weight: float = 1.0
-
-
-Requirement = Union[NumberRequirement, OrdinalRequirement, SetRequirement, BooleanRequirement, UndeterminedRequirement]
-
-_REQ_KEYS = {
-    "number": {"min", "max"},
-    "ordinal": {"min", "max", "equals"},
-    "set": {"all_of", "any_of", "none_of"},
-    "boolean": {"equals"},
-}
-_COMMON_KEYS = {"hard", "weight"}
-
-
-def _names(values: Any, what: str) -> frozenset[str]:
-    if isinstance(values, str):
-        values = [values]
-    if not isinstance(values, (list, tuple)) or not all(isinstance(v, str) and v.strip() for v in values):
-        raise ValueError(f"{what} must be a list of names")
-    return frozenset(v.strip().lower() for v in values)
-
 
 @dataclass
 class Vocabulary:
-    """The attributes a site knows: the defaults overlaid with the site's declarations."""
+    """The attributes a site knows: the defaults overlaid with the site's declarations, each
+    as its kind binds it (a number without a declared unit takes the unit of its name)."""
 
-    attributes: dict[str, Any] = field(default_factory=lambda: dict(DEFAULT_ATTRIBUTES))
+    attributes: dict[str, AttributeBase] = field(default_factory=lambda: dict(DEFAULT_ATTRIBUTES))
+
+    def __post_init__(self) -> None:
+        self.attributes = {name: KINDS[spec.kind].bind(name, spec) for name, spec in self.attributes.items()}
 
     @classmethod
-    def from_declared(cls, declared: Mapping[str, Any] | None = None) -> Vocabulary:
+    def from_declared(cls, declared: Mapping[str, AttributeBase] | None = None) -> Vocabulary:
         merged = dict(DEFAULT_ATTRIBUTES)
         merged.update(declared or {})
         return cls(merged)
 
-    def unit_of(self, name: str) -> str | None:
-        spec = self.attributes[name]
-        return spec.unit if spec.unit is not None else unit_from_name(name)
-
-    # ---- capabilities
-
     def capability(self, name: str, value: Any) -> Any:
         """The normalised value of capability ``name``; raises ValueError naming the problem.
 
-        Numbers come back as floats in the attribute's unit, ordinal levels as their
-        index, sets as frozensets of lower-case names. An undeclared capability is
-        returned as given (it makes cells undetermined, see suitability).
+        The attribute's kind parses it (numbers come back as floats in the attribute's
+        unit, ordinal levels as their index, sets as frozensets of lower-case names). An
+        undeclared capability is returned as given (it makes cells undetermined, see
+        suitability).
         """
         spec = self.attributes.get(name)
         if spec is None:
             return value
-        if spec.kind == "number":
-            try:
-                return parse_quantity(value, self.unit_of(name))
-            except UnitError as exc:
-                raise ValueError(str(exc)) from None
-        if spec.kind == "ordinal":
-            return self._level(spec, value)
-        if spec.kind == "set":
-            names = _names(value, "a set capability")
-            if spec.values is not None:
-                allowed = {v.lower() for v in spec.values}
-                unknown = sorted(names - allowed)
-                if unknown:
-                    raise ValueError(f"{', '.join(unknown)} not among the declared values {spec.values}")
-            return names
-        if spec.kind == "boolean":
-            if not isinstance(value, bool):
-                raise ValueError(f"expected true or false, got {value!r}")
-            return value
-        if not isinstance(value, str):
-            raise ValueError(f"expected text, got {type(value).__name__}")
-        return value
-
-    @staticmethod
-    def _level(spec: OrdinalAttribute, value: Any) -> int:
-        if isinstance(value, str):
-            lowered = [lv.lower() for lv in spec.levels]
-            if value.strip().lower() in lowered:
-                return lowered.index(value.strip().lower())
-        raise ValueError(f"{value!r} is not one of the levels {spec.levels}")
-
-    # ---- requirements
+        return KINDS[spec.kind].capability(spec, value)
 
     def requirement(self, name: str, raw: Any) -> Requirement:
-        """Parse requirement ``raw`` on attribute ``name``; raises ValueError naming the problem."""
+        """Parse requirement ``raw`` on attribute ``name`` with its kind; raises ValueError naming the problem.
+
+        A requirement on an attribute nobody declared is kept undetermined (for the LLM stage).
+        """
         spec = self.attributes.get(name)
-        body: dict[str, Any]
-        if isinstance(raw, Mapping):
-            body = dict(raw)
-        else:
-            body = {"_bare": raw}
-        hard = body.pop("hard", True)
-        weight = body.pop("weight", 1.0)
-        if not isinstance(hard, bool):
-            raise ValueError(f"'hard' must be true or false, got {hard!r}")
-        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not weight > 0:
-            raise ValueError(f"'weight' must be a number > 0, got {weight!r}")
-        weight = float(weight)
         if spec is None:
-            return UndeterminedRequirement(name, raw, f"attribute '{name}' is not declared", hard, weight)
-        if spec.kind == "text":
-            return UndeterminedRequirement(name, raw, f"'{name}' is free text", hard, weight)
-        if "_bare" in body:
-            bare = body.pop("_bare")
-            key = {"number": "min", "ordinal": "min", "set": "all_of", "boolean": "equals"}[spec.kind]
-            body[key] = bare
-        unknown = sorted(set(body) - _REQ_KEYS[spec.kind])
-        if unknown:
-            expected = ", ".join(sorted(_REQ_KEYS[spec.kind] | _COMMON_KEYS))
-            raise ValueError(f"unknown key {', '.join(map(repr, unknown))} for a {spec.kind} requirement (expected {expected})")
-        if not body:
-            raise ValueError(f"a {spec.kind} requirement needs one of {', '.join(sorted(_REQ_KEYS[spec.kind]))}")
-        if spec.kind == "number":
-            unit = self.unit_of(name)
-            try:
-                lo = parse_quantity(body["min"], unit) if body.get("min") is not None else None
-                hi = parse_quantity(body["max"], unit) if body.get("max") is not None else None
-            except UnitError as exc:
-                raise ValueError(str(exc)) from None
-            if lo is None and hi is None:
-                raise ValueError("a number requirement needs min or max")
-            if lo is not None and hi is not None and lo > hi:
-                raise ValueError(f"min {lo:g} is greater than max {hi:g}")
-            return NumberRequirement(name, lo, hi, unit, hard, weight)
-        if spec.kind == "ordinal":
-            if "equals" in body:
-                if "min" in body or "max" in body:
-                    raise ValueError("use either equals or min/max")
-                level = self._level(spec, body["equals"])
-                return OrdinalRequirement(name, level, level, tuple(spec.levels), hard, weight)
-            lo = self._level(spec, body["min"]) if body.get("min") is not None else None
-            hi = self._level(spec, body["max"]) if body.get("max") is not None else None
-            if lo is None and hi is None:
-                raise ValueError("an ordinal requirement needs min, max or equals")
-            if lo is not None and hi is not None and lo > hi:
-                raise ValueError(f"min {spec.levels[lo]!r} is above max {spec.levels[hi]!r}")
-            return OrdinalRequirement(name, lo, hi, tuple(spec.levels), hard, weight)
-        if spec.kind == "set":
-            sets = {k: _names(v, k) for k, v in body.items()}
-            if spec.values is not None:
-                allowed = {v.lower() for v in spec.values}
-                for key, names in sets.items():
-                    bad = sorted(names - allowed)
-                    if bad:
-                        raise ValueError(f"{key}: {', '.join(bad)} not among the declared values {spec.values}")
-            clash = (sets.get("all_of", frozenset()) | sets.get("any_of", frozenset())) & sets.get("none_of", frozenset())
-            if clash:
-                raise ValueError(f"{', '.join(sorted(clash))} both required and excluded")
-            return SetRequirement(name, hard=hard, weight=weight, **sets)
-        equals = body["equals"]
-        if not isinstance(equals, bool):
-            raise ValueError(f"a boolean requirement must be true or false, got {equals!r}")
-        return BooleanRequirement(name, equals, hard, weight)
+            return undetermined(name, raw, f"attribute '{name}' is not declared")
+        return KINDS[spec.kind].requirement(name, spec, raw)
 
 
 # --------------------------------------------------------------------------- documents

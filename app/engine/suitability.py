@@ -66,17 +66,9 @@ from typing import Any
 import numpy as np
 from scipy.sparse import csr_matrix
 
-from .profiles import (
-    BooleanRequirement,
-    NumberRequirement,
-    OrdinalRequirement,
-    Requirement,
-    Scenario,
-    SetRequirement,
-    UndeterminedRequirement,
-)
-
-_TOL = 1e-6  # relative tolerance of number comparisons (float32 blocks; unit conversions are inexact)
+from .capabilities import Arrays, CapabilityKind, Requirement, kind_of
+from .capabilities.text import UndeterminedRequirement
+from .profiles import Scenario
 
 # --------------------------------------------------------------------------- rules
 
@@ -195,105 +187,37 @@ def robot_keywords(robot: Any, capabilities: Mapping[str, Any]) -> set[str]:
 # --------------------------------------------------------------------------- blocks
 
 
-def _number_block(
-    value: np.ndarray, has: np.ndarray, lo: np.ndarray, hi: np.ndarray, curve: MarginCurve
-) -> tuple[np.ndarray, np.ndarray]:
-    """Fit and pass, shape (k, n), of number requirements with bounds ``lo``/``hi`` (k,), NaN = none,
-    on robots' ``value``/``has`` (n,)."""
-    v = np.where(has, value, 0.0).astype(np.float32)[None, :]
-    fit: np.ndarray | None = None
-    ok: np.ndarray | None = None
-    both = (~np.isnan(lo) & ~np.isnan(hi))[:, None]
-    for bound, sign in ((lo, 1.0), (hi, -1.0)):
-        present = ~np.isnan(bound)
-        if not present.any():
-            continue
-        b = np.where(present, bound, 0.0)
-        inv = (sign / np.where(np.abs(b) > 0, np.abs(b), 1.0)).astype(np.float32)[:, None]
-        h = v - b.astype(np.float32)[:, None]
-        h *= inv  # relative headroom, negative when failing
-        passed = h >= np.float32(-_TOL)
-        if both.any():  # a range has no over-qualification: the other bound limits it
-            h = np.where(both, np.minimum(h, np.float32(curve.over_start)), h)
-        side = curve.fit(h)
-        if not present.all():
-            side[~present] = 1.0
-            passed[~present] = True
-        fit = side if fit is None else np.minimum(fit, side)
-        ok = passed if ok is None else ok & passed
-    assert fit is not None and ok is not None, "a number requirement has min or max"
-    if not has.all():
-        ok &= has[None, :]
-    fit[~ok] = 0.0
-    return fit, ok
-
-
-def _ordinal_block(
-    level: np.ndarray, lo: np.ndarray, hi: np.ndarray, steps: np.ndarray, curve: MarginCurve
-) -> tuple[np.ndarray, np.ndarray]:
-    """Ordinal requirements (k, n): bounds ``lo``/``hi`` (k,), −1 = none; robot level indices (n,), −1 = not stated."""
-    lv = level[None, :]
-    lo, hi = lo[:, None], hi[:, None]
-    has_lo, has_hi = lo >= 0, hi >= 0
-    ok = (lv >= 0) & (~has_lo | (lv >= lo)) & (~has_hi | (lv <= hi))
-    steps = np.maximum(steps, 1)[:, None]
-    fit_lo = np.where(has_lo, curve.fit(np.maximum(lv - lo, 0) / steps), 1.0)
-    fit_hi = np.where(has_hi, curve.fit(np.maximum(hi - lv, 0) / steps), 1.0)
-    fit = np.where(has_lo & has_hi & (lo == hi), 1.0, np.minimum(fit_lo, fit_hi))
-    return np.where(ok, fit, 0.0), ok
-
-
-def _set_block(
-    member: np.ndarray, all_of: np.ndarray, any_of: np.ndarray, none_of: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Set requirements (k, n): task item matrices (k, U) on robot membership (n, U). Fit 1 when passed.
-
-    One boolean pass per item (no BLAS: the item count U is small and threaded matrix
-    products stall on a busy machine).
-    """
-    k, n = all_of.shape[0], member.shape[0]
-    missing = np.zeros((k, n), dtype=bool)
-    excluded = np.zeros((k, n), dtype=bool)
-    wants_any = any_of.any(axis=1)
-    hit_any = np.zeros((k, n), dtype=bool)
-    for u in range(member.shape[1]):
-        has = member[:, u][None, :]
-        for rows, out, value in ((all_of[:, u], missing, ~has), (none_of[:, u], excluded, has), (any_of[:, u], hit_any, has)):
-            if rows.any():
-                out[rows] |= value
-    ok = ~missing & ~excluded & (~wants_any[:, None] | hit_any)
-    return ok.astype(np.float32), ok
-
-
-def _boolean_block(value: np.ndarray, equals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Boolean requirements (k, n): ``equals`` (k,) on robot values (n,)."""
-    ok = equals[:, None] == value[None, :]
-    return ok.astype(np.float32), ok
-
-
 @dataclass
 class _Block:
-    """All requirements on one attribute: the tasks naming it and the bound arrays."""
+    """All requirements on one attribute: the tasks naming it (ascending), its kind and the kind's arrays."""
 
     attribute: str
-    kind: str
+    kind: CapabilityKind[Any, Any]
     tasks: np.ndarray  # (k,) task indices
     reqs: list[Requirement]
     hard: np.ndarray  # (k,) bool
     weight: np.ndarray  # (k,) float
-    arrays: dict[str, np.ndarray]
+    arrays: Arrays
+    robots: Arrays  # the robots' arrays (first axis: every robot of the scenario)
 
-    def evaluate(self, robots: dict[str, np.ndarray], rules: SuitabilityRules, rows: slice | np.ndarray = slice(None),
+    def _slices(self, rows: slice | np.ndarray, cols: slice | np.ndarray) -> tuple[Arrays, Arrays]:
+        return {k: v[cols] for k, v in self.arrays.items()}, {k: v[rows] for k, v in self.robots.items()}
+
+    def evaluate(self, rules: SuitabilityRules, rows: slice | np.ndarray = slice(None),
                  cols: slice | np.ndarray = slice(None)) -> tuple[np.ndarray, np.ndarray]:
         """(fit, passed), shape (requirements ``cols``, robots ``rows``)."""
-        a = {k: v[cols] for k, v in self.arrays.items()}
-        if self.kind == "number":
-            return _number_block(robots["value"][rows], robots["has"][rows], a["lo"], a["hi"], rules.curve)
-        if self.kind == "ordinal":
-            return _ordinal_block(robots["level"][rows], a["lo"], a["hi"], a["steps"], rules.curve)
-        if self.kind == "set":
-            return _set_block(robots["member"][rows], a["all_of"], a["any_of"], a["none_of"])
-        return _boolean_block(robots["value"][rows], a["equals"])
+        reqs, robots = self._slices(rows, cols)
+        return self.kind.evaluate(reqs, robots, rules.curve)
+
+    def margin(self, rows: slice | np.ndarray = slice(None), cols: slice | np.ndarray = slice(None)) -> np.ndarray:
+        """The kind's signed normalised margin, shape (requirements ``cols``, robots ``rows``)."""
+        reqs, robots = self._slices(rows, cols)
+        return self.kind.margin(reqs, robots)
+
+    def column(self, j: int) -> slice:
+        """The block's column of task ``j`` (which names the attribute)."""
+        col = int(np.searchsorted(self.tasks, j))
+        return slice(col, col + 1)
 
 
 # --------------------------------------------------------------------------- the matrix
@@ -375,13 +299,36 @@ class SuitabilityMatrix:
         if self.scenario is None:
             return out
         for name, req in self.scenario.requirements[j].items():
-            if isinstance(req, UndeterminedRequirement):
+            if not kind_of(req).judged:
                 continue
             block: _Block = self._s["blocks"][name]
-            col = int(np.searchsorted(block.tasks, j))
-            _, ok = block.evaluate(self._s["robot_arrays"][name], self.rules, rows=rows, cols=slice(col, col + 1))
+            _, ok = block.evaluate(self.rules, rows=rows, cols=block.column(j))
             out[name] = ok[0]
         return out
+
+    def shortfall(self, rows: Sequence[int] | np.ndarray, cols: Sequence[int] | np.ndarray) -> np.ndarray:
+        """How far robots ``rows`` miss tasks ``cols`` (distinct): shape (rows, cols), the sum over the
+        cell's failed hard requirements of each one's normalised shortfall, ``−margin`` of its kind
+        clipped to [0, 1] (1: misses wholly, e.g. not stated). 0 where no judged hard requirement
+        fails, and everywhere for a matrix of given scores. With :attr:`hard_failures` it ranks how
+        close a robot comes to a task (:mod:`app.engine.assignment`'s "closest")."""
+        rows = np.asarray(rows, dtype=np.int64)
+        cols = np.asarray(cols, dtype=np.int64)
+        out = np.zeros((len(cols), len(rows)))
+        if self.scenario is None or not len(rows) or not len(cols):
+            return out.T
+        position = np.full(len(self.tasks), -1, dtype=np.int64)
+        position[cols] = np.arange(len(cols))
+        block: _Block
+        for block in self._s["blocks"].values():
+            at = np.nonzero(block.hard & (position[block.tasks] >= 0))[0]
+            if not len(at):
+                continue
+            _, ok = block.evaluate(self.rules, rows=rows, cols=at)
+            miss = np.clip(-block.margin(rows=rows, cols=at), 0.0, 1.0)
+            miss[ok] = 0.0
+            np.add.at(out, position[block.tasks[at]], miss)
+        return out.T
 
     def undetermined_cells(self) -> list[tuple[int, int]]:
         """``(i, j)`` of every undetermined cell, row by row."""
@@ -403,8 +350,7 @@ class SuitabilityMatrix:
             return out
         sc = self.scenario
         assert sc is not None
-        reqs = [self._explain(i, j, name, req) for name, req in sc.requirements[j].items()
-                if not isinstance(req, UndeterminedRequirement)]
+        reqs = [self._explain(i, j, name, req) for name, req in sc.requirements[j].items() if kind_of(req).judged]
         out["requirements"] = reqs
         failed = [r for r in reqs if not r["passed"] and r["hard"]]
         if failed:
@@ -544,15 +490,15 @@ class SuitabilityMatrix:
 
     def _block_fit(self, i: int, j: int, name: str) -> tuple[float, bool]:
         block: _Block = self._s["blocks"][name]
-        col = int(np.searchsorted(block.tasks, j))
-        fit, ok = block.evaluate(self._s["robot_arrays"][name], self.rules, rows=slice(i, i + 1), cols=slice(col, col + 1))
+        fit, ok = block.evaluate(self.rules, rows=slice(i, i + 1), cols=block.column(j))
         return float(fit[0, 0]), bool(ok[0, 0])  # (1 requirement, 1 robot)
 
     def _judged(self, i: int, j: int) -> tuple[float, float]:
         """Weighted sum of fits and sum of weights of the judged requirements of cell (i, j)."""
         total, weights = 0.0, 0.0
+        assert self.scenario is not None
         for name, req in self.scenario.requirements[j].items():
-            if isinstance(req, UndeterminedRequirement):
+            if not kind_of(req).judged:
                 continue
             fit, ok = self._block_fit(i, j, name)
             total += req.weight * (fit if ok else self.rules.soft_miss_fit)
@@ -561,83 +507,21 @@ class SuitabilityMatrix:
 
     def _explain(self, i: int, j: int, name: str, req: Requirement) -> dict[str, Any]:
         fit, ok = self._block_fit(i, j, name)
+        assert self.scenario is not None
         value = self.scenario.capabilities[i].get(name)
-        entry: dict[str, Any] = {"attribute": name, "kind": self._s["blocks"][name].kind, "hard": req.hard,
-                                 "weight": req.weight, "required": describe_requirement(req)}
-        entry.update(_margin(req, value))
+        kind = kind_of(req)
+        entry: dict[str, Any] = {"attribute": name, "kind": kind.name, "hard": req.hard,
+                                 "weight": req.weight, "required": kind.describe(req)}
+        entry.update(kind.explain(req, value))
         entry["passed"] = ok
         entry["fit"] = round(fit if ok else (0.0 if req.hard else self.rules.soft_miss_fit), 4)
         entry["text"] = f"{name} {entry['value_text']}, needs {entry['required']}"
         return entry
 
 
-# --------------------------------------------------------------------------- texts
-
-
-def _fmt(x: float, unit: str | None) -> str:
-    text = f"{x:.6g}"
-    return f"{text} {unit}" if unit else text
-
-
 def describe_requirement(req: Requirement) -> str:
-    """A requirement in words: ``≥ 400 kg``, ``flat … uneven``, ``all of {welder}``."""
-    if isinstance(req, NumberRequirement):
-        if req.min is not None and req.max is not None:
-            return f"{_fmt(req.min, req.unit)} … {_fmt(req.max, req.unit)}"
-        return f"≥ {_fmt(req.min, req.unit)}" if req.min is not None else f"≤ {_fmt(req.max, req.unit)}"
-    if isinstance(req, OrdinalRequirement):
-        if req.min is not None and req.max is not None:
-            return f"= {req.levels[req.min]}" if req.min == req.max else f"{req.levels[req.min]} … {req.levels[req.max]}"
-        return f"≥ {req.levels[req.min]}" if req.min is not None else f"≤ {req.levels[req.max]}"
-    if isinstance(req, SetRequirement):
-        parts = []
-        for key in ("all_of", "any_of", "none_of"):
-            items = getattr(req, key)
-            if items:
-                parts.append(f"{key.replace('_', ' ')} {{{', '.join(sorted(items))}}}")
-        return "; ".join(parts)
-    if isinstance(req, BooleanRequirement):
-        return "= true" if req.equals else "= false"
-    return repr(req.raw)
-
-
-def _margin(req: Requirement, value: Any) -> dict[str, Any]:
-    """The capability value and the margin to the requirement (negative when it fails)."""
-    if isinstance(req, NumberRequirement):
-        if value is None:
-            return {"value": None, "value_text": "(not stated)", "margin": None}
-        sides = [(value - b, b) for b in (req.min,) if b is not None] + [(b - value, b) for b in (req.max,) if b is not None]
-        margin, bound = min(sides, key=lambda s: s[0] / (abs(s[1]) or 1.0))
-        return {"value": value, "value_text": _fmt(value, req.unit), "margin": round(margin, 6),
-                "relative_margin": round(margin / (abs(bound) or 1.0), 4)}
-    if isinstance(req, OrdinalRequirement):
-        if value is None:
-            return {"value": None, "value_text": "(not stated)", "margin": None}
-        margins = []
-        if req.min is not None:
-            margins.append(value - req.min)
-        if req.max is not None:
-            margins.append(req.max - value)
-        return {"value": req.levels[value], "value_text": req.levels[value], "margin": min(margins)}
-    if isinstance(req, SetRequirement):
-        have = value or frozenset()
-        missing = sorted(req.all_of - have)
-        excluded = sorted(req.none_of & have)
-        any_missing = bool(req.any_of) and not (req.any_of & have)
-        out: dict[str, Any] = {"value": sorted(have), "value_text": "{" + ", ".join(sorted(have)) + "}",
-                               "margin": -(len(missing) + len(excluded) + int(any_missing))}
-        if missing:
-            out["missing"] = missing
-        if excluded:
-            out["excluded_present"] = excluded
-        if any_missing:
-            out["missing_any_of"] = sorted(req.any_of)
-        return out
-    if isinstance(req, BooleanRequirement):
-        have = bool(value) if value is not None else False
-        return {"value": value, "value_text": "(not stated)" if value is None else str(have).lower(),
-                "margin": 0 if have == req.equals else -1}
-    return {"value": value, "value_text": repr(value), "margin": None}
+    """A requirement in words, as its kind says it: ``≥ 400 kg``, ``flat … uneven``, ``all of {welder}``."""
+    return kind_of(req).describe(req)
 
 
 # --------------------------------------------------------------------------- computing
@@ -659,7 +543,8 @@ def compute_suitability(scenario: Scenario, rules: SuitabilityRules = DEFAULT_RU
     for j, (task, reqs) in enumerate(zip(tasks, task_reqs)):
         comps: list[Component] = []
         for name, req in reqs.items():
-            if isinstance(req, UndeterminedRequirement):
+            if not kind_of(req).judged:
+                assert isinstance(req, UndeterminedRequirement), "a kind the rules do not judge keeps it undetermined"
                 comps.append(Component("requirement", name, f"task '{task.name}': {req.reason}", req.hard, req.weight,
                                        f"{name} {_text_of(req.raw)}"))
             else:
@@ -681,17 +566,15 @@ def compute_suitability(scenario: Scenario, rules: SuitabilityRules = DEFAULT_RU
     den = np.zeros(n_t)
     n_fail = np.zeros((n_t, n_r), dtype=np.int16)  # failed hard requirements per cell
     blocks: dict[str, _Block] = {}
-    robot_arrays: dict[str, dict[str, np.ndarray]] = {}
     for name, entries in per_attr.items():
-        spec = vocab[name]
+        kind = kind_of(entries[0][1])
         cols = np.array([j for j, _ in entries], dtype=np.int64)
         reqs = [r for _, r in entries]
         hard = np.array([r.hard for r in reqs], dtype=bool)
         weight = np.array([r.weight for r in reqs], dtype=np.float64)
-        arrays, ra = _block_arrays(spec.kind, reqs, [c.get(name) for c in caps])
-        block = _Block(name, spec.kind, cols, reqs, hard, weight, arrays)
-        blocks[name], robot_arrays[name] = block, ra
-        fit, ok = block.evaluate(ra, rules)
+        arrays, robot_arrays = kind.arrays(reqs, [c.get(name) for c in caps])
+        block = blocks[name] = _Block(name, kind, cols, reqs, hard, weight, arrays, robot_arrays)
+        fit, ok = block.evaluate(rules)
         den[cols] += weight
         if hard.all():  # a failed hard requirement zeroes the cell anyway: its fit need not be replaced
             fit *= weight[:, None]
@@ -743,42 +626,7 @@ def compute_suitability(scenario: Scenario, rules: SuitabilityRules = DEFAULT_RU
     hard_failures = np.ascontiguousarray(n_fail.T)
     undetermined = ~hard_fail & (task_undet[None, :] | robot_undet[:, None])
     source = np.where(undetermined, SuitabilityMatrix.SOURCES.index("fallback"), 0).astype(np.int8)
-    state = {"blocks": blocks, "robot_arrays": robot_arrays, "task_components": task_components,
+    state = {"blocks": blocks, "task_components": task_components,
              "robot_components": robot_components, "hard_failures": hard_failures, "llm": {}}
     return SuitabilityMatrix([r.name for r in robots], [t.name for t in tasks], scores, undetermined=undetermined,
                              source=source, scenario=scenario, rules=rules, _state=state)
-
-
-def _block_arrays(kind: str, reqs: list[Requirement], values: list[Any]) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """Bound arrays of one attribute's requirements and the robots' value arrays."""
-    if kind == "number":
-        lo = np.array([np.nan if r.min is None else r.min for r in reqs])
-        hi = np.array([np.nan if r.max is None else r.max for r in reqs])
-        has = np.array([v is not None for v in values], dtype=bool)
-        value = np.array([v if v is not None else np.nan for v in values], dtype=np.float64)
-        return {"lo": lo, "hi": hi}, {"value": value, "has": has}
-    if kind == "ordinal":
-        lo = np.array([-1 if r.min is None else r.min for r in reqs], dtype=np.int64)
-        hi = np.array([-1 if r.max is None else r.max for r in reqs], dtype=np.int64)
-        steps = np.array([len(r.levels) - 1 for r in reqs], dtype=np.int64)
-        level = np.array([-1 if v is None else v for v in values], dtype=np.int64)
-        return {"lo": lo, "hi": hi, "steps": steps}, {"level": level}
-    if kind == "set":
-        items: dict[str, int] = {}
-        for r in reqs:
-            for key in ("all_of", "any_of", "none_of"):
-                for item in sorted(getattr(r, key)):
-                    items.setdefault(item, len(items))
-        U = max(len(items), 1)
-        mats = {key: np.zeros((len(reqs), U), dtype=bool) for key in ("all_of", "any_of", "none_of")}
-        for k, r in enumerate(reqs):
-            for key in mats:
-                mats[key][k, [items[x] for x in getattr(r, key)]] = True
-        member = np.zeros((len(values), U), dtype=bool)
-        for i, v in enumerate(values):
-            if v:
-                member[i, [items[x] for x in v if x in items]] = True
-        return mats, {"member": member}
-    equals = np.array([r.equals for r in reqs], dtype=bool)
-    value = np.array([bool(v) if v is not None else False for v in values], dtype=bool)
-    return {"equals": equals}, {"value": value}

@@ -1,29 +1,18 @@
 // Editors of a robot's Capability Profile and a task's Task Description.
 //
-// One row per attribute. The row's controls follow the attribute's kind as the site's
-// vocabulary (`GET /v1/sites/{id}/attributes`) declares it: numbers (with their unit),
-// ordinal levels, sets (comma-separated names), booleans, free text. An attribute the
-// vocabulary does not know is sent as typed: the rules cannot judge it, the LLM stage is
-// asked about it (app/engine/profiles.py). Values are not checked here: the API checks
-// them and its message appears in the row of the attribute it names.
+// One row per attribute. The kinds live on the server (app/engine/capabilities): each row of
+// the site's vocabulary (`GET /v1/sites/{id}/attributes`) carries its `hint` in words and its
+// `form`, the controls of a capability value and of a requirement (key, label, input, options)
+// and the key a bare requirement value means. This module knows only the inputs (quantity,
+// level, names, boolean, text) and the options every judged requirement has (hard, weight).
+// An attribute the vocabulary does not know is sent as typed: the rules cannot judge it, the
+// LLM stage is asked about it. Values are not checked here: the API checks them and its
+// message appears in the row of the attribute it names.
 
 import {h, newId} from "./dom.js";
 import {input, numberOrText, select} from "./forms.js";
 
-const BARE_KEY = {number: "min", ordinal: "min", set: "all_of", boolean: "equals"};
-
-function kindOf(vocabulary, name) {
-  return vocabulary.get(name) || null;
-}
-
-function describe(spec) {
-  if (!spec) return "not declared: the rules cannot judge it";
-  if (spec.kind === "number") return spec.unit ? `number, in ${spec.unit}` : "number";
-  if (spec.kind === "ordinal") return `level: ${spec.levels.join(" < ")}`;
-  if (spec.kind === "set") return spec.values ? `names among ${spec.values.join(", ")}` : "names, comma-separated";
-  if (spec.kind === "boolean") return "yes or no";
-  return "free text (judged by the LLM)";
-}
+const NOT_DECLARED = "not declared: the rules cannot judge it";
 
 function names(text) {
   return String(text).split(",").map((part) => part.trim()).filter(Boolean);
@@ -41,62 +30,71 @@ function rawText(value) {
   return String(value);
 }
 
-/** Controls for one capability value of `spec`'s kind: `{nodes, read()}`. */
-function capabilityControls(spec, value) {
-  const kind = spec ? spec.kind : "unknown";
-  if (kind === "ordinal") {
-    const control = select([["", "—"], ...spec.levels], value ?? "");
-    return {nodes: [labelled("Level", control)], read: () => control.value};
-  }
-  if (kind === "boolean") {
-    const control = select([["true", "yes"], ["false", "no"]], value === false ? "false" : "true");
-    return {nodes: [labelled("Value", control)], read: () => control.value === "true"};
-  }
-  if (kind === "set") {
-    const control = input({value: rawText(value), placeholder: "gripper, welder"});
-    return {nodes: [labelled("Names", control)], read: () => names(control.value)};
-  }
-  const control = input({value: rawText(value), placeholder: kind === "number" ? `e.g. 500${spec.unit ? ` or "0.5 t"` : ""}` : ""});
-  const read = kind === "text" ? () => control.value : () => numberOrText(control.value) ?? "";
-  return {nodes: [labelled(kind === "number" && spec.unit ? `Value (${spec.unit})` : "Value", control)], read};
+/**
+ * The inputs a control of a kind's form may name: `(control, value) -> {element, read(), empty}`.
+ * `read()` is the typed value, undefined when left empty; `empty` what a capability sends then.
+ */
+const INPUTS = {
+  quantity(control, value) {
+    const element = input({value: rawText(value), inputmode: "decimal", placeholder: control.placeholder || undefined});
+    return {element, read: () => numberOrText(element.value), empty: ""};
+  },
+  level(control, value) {
+    const element = select([["", "—"], ...control.options], value ?? "");
+    return {element, read: () => element.value || undefined, empty: ""};
+  },
+  names(control, value) {
+    const element = input({value: rawText(value), placeholder: control.placeholder || undefined});
+    return {element, read: () => (names(element.value).length ? names(element.value) : undefined), empty: []};
+  },
+  boolean(control, value) {
+    const element = select([["true", "yes"], ["false", "no"]], value === false ? "false" : "true");
+    return {element, read: () => element.value === "true", empty: false};
+  },
+  text(control, value) {
+    const element = input({value: rawText(value), placeholder: control.placeholder || undefined});
+    return {element, read: () => element.value, empty: ""};
+  },
+};
+
+function make(control, value) {
+  const made = INPUTS[control.input](control, value);
+  return {...made, node: labelled(control.label, made.element)};
 }
 
-/** Controls for one requirement on `spec`'s kind: `{nodes, read()}`. */
+/** Controls for one capability value of attribute `spec` (null: not declared): `{nodes, read()}`. */
+function capabilityControls(spec, value) {
+  if (!spec) {
+    const control = input({value: rawText(value)});
+    return {nodes: [labelled("Value", control)], read: () => numberOrText(control.value) ?? ""};
+  }
+  const made = make(spec.form.value, value);
+  return {nodes: [made.node], read: () => made.read() ?? made.empty};
+}
+
+/** A requirement typed in words (or as JSON) on an attribute the vocabulary does not know. */
+function undeclaredRequirement(raw) {
+  const control = input({value: rawText(raw), placeholder: "what is needed, in words"});
+  return {nodes: [labelled("Requirement", control)], read: () => {
+    const text = control.value.trim();
+    if (/^[[{]/.test(text)) {
+      try { return JSON.parse(text); } catch { return text; }
+    }
+    return numberOrText(text) ?? "";
+  }};
+}
+
+/** Controls for one requirement on attribute `spec` (null: not declared): `{nodes, read()}`. */
 function requirementControls(spec, raw) {
-  const kind = spec ? spec.kind : "unknown";
-  if (kind === "text" || kind === "unknown") {
-    const control = input({value: rawText(raw), placeholder: "what is needed, in words"});
-    return {nodes: [labelled("Requirement", control)], read: () => {
-      const text = control.value.trim();
-      if (kind === "unknown" && /^[[{]/.test(text)) {
-        try { return JSON.parse(text); } catch { return text; }
-      }
-      return kind === "unknown" ? (numberOrText(text) ?? "") : text;
-    }};
+  if (!spec) return undeclaredRequirement(raw);
+  const form = spec.form;
+  if (!form.judged) {  // the whole requirement is one value, for the LLM stage
+    const made = make(form.requirement[0], raw);
+    return {nodes: [made.node], read: () => String(made.read() ?? "").trim()};
   }
-  const body = raw !== null && typeof raw === "object" && !Array.isArray(raw) ? {...raw} : {[BARE_KEY[kind]]: raw};
-  const nodes = [];
-  const readers = [];
-  const add = (key, label, control, reader) => {
-    nodes.push(labelled(label, control));
-    readers.push(() => [key, reader(control)]);
-  };
-  if (kind === "number") {
-    const unit = spec.unit ? ` (${spec.unit})` : "";
-    add("min", `At least${unit}`, input({value: rawText(body.min), inputmode: "decimal"}), (c) => numberOrText(c.value));
-    add("max", `At most${unit}`, input({value: rawText(body.max), inputmode: "decimal"}), (c) => numberOrText(c.value));
-  } else if (kind === "ordinal") {
-    const levels = [["", "—"], ...spec.levels];
-    for (const [key, label] of [["min", "At least"], ["max", "At most"], ["equals", "Exactly"]]) {
-      add(key, label, select(levels, body[key] ?? ""), (c) => c.value || undefined);
-    }
-  } else if (kind === "set") {
-    for (const [key, label] of [["all_of", "All of"], ["any_of", "Any of"], ["none_of", "None of"]]) {
-      add(key, label, input({value: rawText(body[key]), placeholder: "a, b"}), (c) => (names(c.value).length ? names(c.value) : undefined));
-    }
-  } else if (kind === "boolean") {
-    add("equals", "Must be", select([["true", "yes"], ["false", "no"]], body.equals === false ? "false" : "true"), (c) => c.value === "true");
-  }
+  const body = raw !== null && typeof raw === "object" && !Array.isArray(raw) ? {...raw} : {[form.bare_key]: raw};
+  const parts = form.requirement.map((control) => [control.key, make(control, body[control.key])]);
+  const nodes = parts.map(([, made]) => made.node);
   const hard = h("input", {type: "checkbox", checked: body.hard !== false});
   hard.id = newId("hard");
   nodes.push(h("span", {class: "mini-field check"}, hard, h("label", {for: hard.id}, "Hard (must)")));
@@ -104,8 +102,8 @@ function requirementControls(spec, raw) {
   nodes.push(labelled("Weight", weight));
   return {nodes, read: () => {
     const out = {};
-    for (const reader of readers) {
-      const [key, value] = reader();
+    for (const [key, made] of parts) {
+      const value = made.read();
       if (value !== undefined) out[key] = value;
     }
     if (!hard.checked) out.hard = false;
@@ -156,8 +154,8 @@ export class ProfileEditor {
     const node = h("fieldset", {class: "profile-row"}, legend,
       h("span", {class: "row-head"}, labelled("Attribute", attribute), kindNote, remove), controls);
     const render = (value) => {
-      const spec = kindOf(this.vocabulary, attribute.value.trim());
-      kindNote.textContent = attribute.value.trim() ? describe(spec) : "";
+      const spec = this.vocabulary.get(attribute.value.trim()) || null;
+      kindNote.textContent = attribute.value.trim() ? (spec ? spec.hint : NOT_DECLARED) : "";
       const made = this.key === "capabilities" ? capabilityControls(spec, value) : requirementControls(spec, value);
       controls.replaceChildren(...made.nodes);
       row.read = made.read;

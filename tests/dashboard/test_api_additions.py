@@ -81,8 +81,9 @@ def test_site_attributes_overlay_the_defaults_with_the_site_declarations(api: Ap
     assert response.status_code == 200
     rows = {row["name"]: row for row in response.json()}
     assert set(rows) == set(DEFAULT_ATTRIBUTES) | set(table1()["attributes"])
-    assert rows["terrain"] == {"name": "terrain", "kind": "ordinal", "description": "", "unit": None,
-                               "levels": ["fixed", "flat", "uneven"], "values": None, "declared": True}
+    terrain = {k: v for k, v in rows["terrain"].items() if k not in ("min", "max", "hint", "form")}  # tests/api/test_quantities.py
+    assert terrain == {"name": "terrain", "kind": "ordinal", "description": "", "unit": None,
+                       "levels": ["fixed", "flat", "uneven"], "values": None, "declared": True}
     assert rows["payload_kg"]["unit"] == "kg" and rows["payload_kg"]["declared"] is False
     assert rows["tools"]["kind"] == "set" and rows["tools"]["values"] is None
     assert rows["anchoring"]["kind"] == "boolean" and rows["notes"]["kind"] == "text"

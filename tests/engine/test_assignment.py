@@ -254,6 +254,50 @@ def test_llm_answers_change_the_assignment():
     assert "judged unsuitable by the LLM (no)" in assign(sc, m4).unassigned_tasks[0]["reason"]
 
 
+
+def test_an_idle_robot_is_told_the_task_it_misses_by_the_least():
+    # crane-02 fails one hard requirement of each task: the survey's sensors wholly, the floor module's wind by 4 %
+    doc = {"site": site(),
+           "robots": [{"name": "crane-01", "start": [0, 0], "capabilities": {"max_wind_m_s": 14, "payload_kg": 3000}},
+                      {"name": "crane-02", "start": [1, 0], "capabilities": {"max_wind_m_s": 11.5, "payload_kg": 3000}},
+                      {"name": "drone-01", "start": [2, 0], "capabilities": {"sensors": ["lidar", "gnss"]}}],
+           "tasks": [{"name": "Site survey S1", "location": [5, 3], "requirements": {"sensors": ["lidar", "gnss"]}},
+                     {"name": "Place floor module M001", "location": [6, 3],
+                      "requirements": {"max_wind_m_s": 12, "payload_kg": 2000}},
+                     {"name": "Place roof R1", "location": [7, 3], "depends_on": ["Place floor module M001"],
+                      "requirements": {"max_wind_m_s": 14, "payload_kg": 2500}}]}
+    sc, m, res = run(doc)
+    i, survey, floor, roof = 1, 0, 1, 2
+    assert m.hard_failures[i].tolist() == [1, 1, 1]
+    assert m.shortfall([i], [survey, floor, roof]).round(4).tolist() == [[1.0, 0.0417, 0.1786]]
+    [idle] = res.unassigned_robots
+    assert idle == {"robot": "crane-02", "reason": "meets no task's requirements (closest: 'Place floor module M001': "
+                                                   "fails max_wind_m_s 11.5 m/s, needs ≥ 12 m/s)"}
+    # fewer failed hard requirements come first, whatever the shortfall: two small misses lose to one whole miss
+    doc = {"site": site(), "robots": [doc["robots"][1]],
+           "tasks": [{"name": "Place floor module M001", "location": [6, 3], "requirements": {"max_wind_m_s": 12, "payload_kg": 3100}},
+                     {"name": "Site survey S1", "location": [5, 3], "requirements": {"sensors": ["lidar"]}}]}
+    _, m, res = run(doc)
+    assert m.hard_failures[0].tolist() == [2, 1] and m.shortfall([0], [0, 1]).round(4).tolist() == [[0.0739, 1.0]]
+    assert res.unassigned_robots[0]["reason"] == ("meets no task's requirements (closest: 'Site survey S1': "
+                                                  "fails sensors {}, needs all of {lidar})")
+
+
+def test_a_task_nobody_can_do_names_the_closest_robots_first():
+    doc = {"site": site(),
+           "robots": [{"name": "far", "start": [0, 0], "capabilities": {"payload_kg": 100, "reach_m": 1}},
+                      {"name": "half", "start": [1, 0], "capabilities": {"payload_kg": 500, "reach_m": 3}},
+                      {"name": "near", "start": [2, 0], "capabilities": {"payload_kg": 1000, "reach_m": 2.5}}],
+           "tasks": [{"name": "lift", "location": [5, 3], "requirements": {"payload_kg": 1000, "reach_m": 3}}]}
+    _, m, res = run(doc)
+    assert m.hard_failures[:, 0].tolist() == [2, 1, 1]
+    assert m.shortfall([0, 1, 2], [0]).round(4).tolist() == [[1.5667], [0.5], [0.1667]]
+    assert res.unassigned_tasks[0]["reason"] == (
+        "no robot meets all its hard requirements: 'near' fails reach_m 2.5 m, needs ≥ 3 m; "
+        "'half' fails payload_kg 500 kg, needs ≥ 1000 kg; "
+        "'far' fails payload_kg 100 kg, needs ≥ 1000 kg; reach_m 1 m, needs ≥ 3 m")
+
+
 def test_hybrid_quality_and_the_random_baseline_on_a_synthetic_site():
     sc = load_scenario(synthetic_scenario(40, 60, requirements=6, seed=11))
     m = compute_suitability(sc)

@@ -192,3 +192,14 @@ def test_to_json_and_given_matrices():
 def test_keywords_are_stemmed_and_filtered():
     assert keywords("Anchoring the anchored modules, before storms!") == {"anchor", "module", "storm"}
     assert keywords("a to of 42") == set()
+
+
+def test_shortfall_sums_how_far_the_failed_hard_requirements_miss():
+    m = one_task({"payload_kg": {"min": 400}, "reach_m": {"min": 2, "hard": False}, "karma": 3, "tools": ["welder"]}, [
+        {"capabilities": {"payload_kg": 300, "reach_m": 1}},  # payload misses by 25 %, tools wholly; reach is soft
+        {"capabilities": {"payload_kg": 400, "tools": ["welder"]}},  # meets every judged hard requirement
+    ])
+    assert m.hard_failures[:, 0].tolist() == [2, 0]
+    assert m.shortfall([0, 1], [0]).tolist() == [[1.25], [0.0]]
+    assert m.shortfall([1, 0], [0]).tolist() == [[0.0], [1.25]] and m.shortfall([], [0]).shape == (0, 1)
+    assert SuitabilityMatrix.from_scores(["a"], ["t"], np.zeros((1, 1))).shortfall([0], [0]).tolist() == [[0.0]]

@@ -77,14 +77,9 @@ def export(site: SiteDep, session: SessionDep) -> Any:
 @router.get("/{site_id}/attributes", name="attributes", response_model=list[AttributeInfo], responses=ONE)
 def attributes(site: SiteDep) -> Any:
     """The attributes robots' capabilities and tasks' requirements may name on this site: the
-    defaults overlaid with the site's own declarations (`declared: true`), with each number's
-    unit, each ordinal's levels and each closed set's values. A requirement on an attribute
-    not listed here is left to the LLM stage."""
-    vocab = documents.vocabulary(site)
+    defaults overlaid with the site's own declarations (`declared: true`), each described by its
+    kind: a number's unit and physical range, an ordinal's levels, a closed set's values, a hint
+    in words and the controls a form uses (`form`). A requirement on an attribute not listed here
+    is left to the LLM stage."""
     declared = set(site.attributes or {})
-    return [AttributeInfo(name=name, kind=spec.kind, description=spec.description,
-                          unit=vocab.unit_of(name) if spec.kind == "number" else None,
-                          levels=list(spec.levels) if spec.kind == "ordinal" else None,
-                          values=list(spec.values) if spec.kind == "set" and spec.values is not None else None,
-                          declared=name in declared)
-            for name, spec in vocab.attributes.items()]
+    return [AttributeInfo.of(name, spec, declared=name in declared) for name, spec in documents.vocabulary(site).attributes.items()]
