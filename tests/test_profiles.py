@@ -136,3 +136,62 @@ def test_the_step_length_is_optional_and_kept():
     doc["site"]["step_s"] = 2.5
     sc = load_scenario(doc)
     assert sc.site.step_s == 2.5 and load_scenario(sc.document()).site.step_s == 2.5
+
+
+@pytest.mark.parametrize(
+    ("mutate", "field", "needle"),
+    [
+        (lambda d: d["robots"][0]["capabilities"].update(payload_kg=-500), "robots[0].capabilities.payload_kg",
+         "robot 'A': payload_kg: -500 kg is impossible: must be ≥ 0 kg"),
+        (lambda d: d["robots"][1]["capabilities"].update(reach_m=-3), "robots[1].capabilities.reach_m", "-3 m is impossible: must be ≥ 0 m"),
+        (lambda d: d["robots"][2]["capabilities"].update(speed_m_s="-1 km/h"), "robots[2].capabilities.speed_m_s",
+         "-0.277778 m/s is impossible: must be ≥ 0 m/s"),
+        (lambda d: d["robots"][0]["capabilities"].update(payload_kg="-0.5 t"), "robots[0].capabilities.payload_kg", "-500 kg is impossible"),
+        (lambda d: d["tasks"][0]["requirements"].update(payload_kg={"min": -100}), "tasks[0].requirements.payload_kg",
+         "task 'Place Wall Panel': payload_kg: min -100 kg is impossible: must be ≥ 0 kg"),
+        (lambda d: d["tasks"][1]["requirements"].update(precision_mm={"max": -1, "hard": False}), "tasks[1].requirements.precision_mm",
+         "max -1 mm is impossible: must be ≥ 0 mm"),
+        (lambda d: d["tasks"][1]["requirements"].update(reach_m=-2), "tasks[1].requirements.reach_m", "min -2 m is impossible"),
+        (lambda d: (d["attributes"].update(lift_t={"kind": "number", "unit": "t", "min": 0, "max": 40}),
+                    d["robots"][0]["capabilities"].update(lift_t="50000 kg")), "robots[0].capabilities.lift_t", "50 t is impossible: must be ≤ 40 t"),
+        (lambda d: (d["attributes"].update(lift_t={"kind": "number", "unit": "t", "max": 40}),
+                    d["tasks"][0]["requirements"].update(lift_t={"min": 41})), "tasks[0].requirements.lift_t", "min 41 t is impossible: must be ≤ 40 t"),
+        (lambda d: d["attributes"].update(lift_t={"kind": "number", "min": 5, "max": 1}), "attributes.lift_t.number", "min 5 is greater than max 1"),
+        (lambda d: d["attributes"].update(lift_t={"kind": "number", "min": float("nan")}), "attributes.lift_t.number.min", "finite"),
+        (lambda d: d["attributes"].update(lift_t={"kind": "number", "max": "heavy"}), "attributes.lift_t.number.max", "valid number"),
+    ],
+)
+def test_physically_impossible_quantities_are_refused(mutate, field, needle):
+    doc = table1()
+    mutate(doc)
+    errs = errors_of(doc)
+    assert any(e["field"] == field and needle in e["message"] for e in errs), errs
+
+
+def test_quantities_at_their_bounds_pass_and_a_redeclared_attribute_has_its_own_range():
+    doc = table1()
+    doc["robots"][0]["capabilities"].update(payload_kg=0, speed_m_s="0 km/h")
+    doc["tasks"][0]["requirements"].update(payload_kg={"min": 0, "max": "1 t"})
+    sc = load_scenario(doc)
+    assert sc.capabilities[0]["payload_kg"] == 0 and sc.requirements[0]["payload_kg"] == NumberRequirement("payload_kg", 0, 1000, "kg")
+    doc["attributes"]["depth_m"] = {"kind": "number", "min": -30, "max": 0, "description": "below ground"}
+    doc["robots"][0]["capabilities"]["depth_m"] = -12.5
+    assert load_scenario(doc).capabilities[0]["depth_m"] == -12.5
+    doc["attributes"]["payload_kg"] = {"kind": "number", "unit": "kg"}  # a declaration replaces the default, range included
+    doc["robots"][0]["capabilities"]["payload_kg"] = -5
+    assert load_scenario(doc).capabilities[0]["payload_kg"] == -5
+    assert load_scenario(load_scenario(doc).document()).capabilities[0]["depth_m"] == -12.5  # the export keeps the range
+
+
+def test_hvbta_plan_refuses_an_impossible_quantity_naming_the_field(tmp_path):
+    from click.testing import CliRunner
+
+    from app.cli import main
+
+    doc = table1()
+    doc["robots"][2]["capabilities"]["payload_kg"] = -500
+    path = tmp_path / "negative.json"
+    path.write_text(json.dumps(doc))
+    out = CliRunner().invoke(main, ["plan", str(path)])
+    assert out.exit_code == 2 and out.stdout == ""
+    assert "robots[2].capabilities.payload_kg" in out.stderr and "-500 kg is impossible: must be ≥ 0 kg" in out.stderr

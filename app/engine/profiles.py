@@ -105,6 +105,30 @@ DEFAULT_ATTRIBUTES: dict[str, AttributeBase] = {
 }
 
 
+
+def _quantities() -> str:
+    """The default attributes that have a physical range, as the schema's descriptions name them."""
+    ranged = []
+    for name, spec in DEFAULT_ATTRIBUTES.items():
+        kind = KINDS[spec.kind]
+        info = kind.info(spec)
+        if info.get("min") is not None or info.get("max") is not None:
+            ranged.append(f"{name} ({kind.hint(spec)})")
+    return "; ".join(ranged)
+
+
+_CAPABILITIES_DOC = (
+    "Capability values by attribute name, typed by the site's vocabulary (`GET /v1/sites/{id}/attributes`); a name it "
+    "does not declare is kept for the LLM stage. Values outside an attribute's range are refused; the default "
+    "quantities: " + _quantities() + "."
+)
+_REQUIREMENTS_DOC = (
+    "Requirements by attribute name, typed by the site's vocabulary (`GET /v1/sites/{id}/attributes`): e.g. "
+    '`{"min": 400}` or `400` for a number, `{"all_of": ["welder"]}` for a set, with optional `hard` and `weight`; a '
+    "requirement on a name it does not declare is left to the LLM stage. Bounds outside an attribute's range are "
+    "refused; the default quantities: " + _quantities() + "."
+)
+
 @dataclass
 class Vocabulary:
     """The attributes a site knows: the defaults overlaid with the site's declarations, each
@@ -233,7 +257,7 @@ class RobotSpec(BaseModel):
     type: str = Field("", max_length=200)
     start: Cell
     status: Literal["available", "offline"] = "available"
-    capabilities: dict[str, Any] = Field(default_factory=dict)
+    capabilities: dict[str, Any] = Field(default_factory=dict, description=_CAPABILITIES_DOC)
     description: str = Field("", max_length=20000)
 
 
@@ -252,7 +276,7 @@ class TaskSpec(BaseModel):
     priority: int = Field(0, ge=-1000, le=1000)
     depends_on: list[Name] = Field(default_factory=list)
     status: TaskStatus = "pending"
-    requirements: dict[str, Any] = Field(default_factory=dict)
+    requirements: dict[str, Any] = Field(default_factory=dict, description=_REQUIREMENTS_DOC)
     description: str = Field("", max_length=20000)
 
     @field_validator("depends_on")
