@@ -87,6 +87,25 @@ def test_sets_booleans_and_undetermined():
         (lambda d: d["site"].update(width=5000), "site.width", "limit 2048"),
         (lambda d: d["site"].update(step_s=-2), "site.step_s", "greater than 0"),
         (lambda d: d["site"].update(step_s=float("nan")), "site.step_s", "finite"),
+        # physically impossible quantities, and declared ranges
+        (lambda d: d["robots"][0]["capabilities"].update(payload_kg=-500), "robots[0].capabilities.payload_kg",
+         "robot 'A': payload_kg: -500 kg is impossible: must be ≥ 0 kg"),
+        (lambda d: d["robots"][1]["capabilities"].update(reach_m=-3), "robots[1].capabilities.reach_m", "-3 m is impossible: must be ≥ 0 m"),
+        (lambda d: d["robots"][2]["capabilities"].update(speed_m_s="-1 km/h"), "robots[2].capabilities.speed_m_s",
+         "-0.277778 m/s is impossible: must be ≥ 0 m/s"),
+        (lambda d: d["robots"][0]["capabilities"].update(payload_kg="-0.5 t"), "robots[0].capabilities.payload_kg", "-500 kg is impossible"),
+        (lambda d: d["tasks"][0]["requirements"].update(payload_kg={"min": -100}), "tasks[0].requirements.payload_kg",
+         "task 'Place Wall Panel': payload_kg: min -100 kg is impossible: must be ≥ 0 kg"),
+        (lambda d: d["tasks"][1]["requirements"].update(precision_mm={"max": -1, "hard": False}), "tasks[1].requirements.precision_mm",
+         "max -1 mm is impossible: must be ≥ 0 mm"),
+        (lambda d: d["tasks"][1]["requirements"].update(reach_m=-2), "tasks[1].requirements.reach_m", "min -2 m is impossible"),
+        (lambda d: (d["attributes"].update(lift_t={"kind": "number", "unit": "t", "min": 0, "max": 40}),
+                    d["robots"][0]["capabilities"].update(lift_t="50000 kg")), "robots[0].capabilities.lift_t", "50 t is impossible: must be ≤ 40 t"),
+        (lambda d: (d["attributes"].update(lift_t={"kind": "number", "unit": "t", "max": 40}),
+                    d["tasks"][0]["requirements"].update(lift_t={"min": 41})), "tasks[0].requirements.lift_t", "min 41 t is impossible: must be ≤ 40 t"),
+        (lambda d: d["attributes"].update(lift_t={"kind": "number", "min": 5, "max": 1}), "attributes.lift_t.number", "min 5 is greater than max 1"),
+        (lambda d: d["attributes"].update(lift_t={"kind": "number", "min": float("nan")}), "attributes.lift_t.number.min", "finite"),
+        (lambda d: d["attributes"].update(lift_t={"kind": "number", "max": "heavy"}), "attributes.lift_t.number.max", "valid number"),
     ],
 )
 def test_bad_documents_name_the_field(mutate, field, needle):
@@ -136,36 +155,6 @@ def test_the_step_length_is_optional_and_kept():
     doc["site"]["step_s"] = 2.5
     sc = load_scenario(doc)
     assert sc.site.step_s == 2.5 and load_scenario(sc.document()).site.step_s == 2.5
-
-
-@pytest.mark.parametrize(
-    ("mutate", "field", "needle"),
-    [
-        (lambda d: d["robots"][0]["capabilities"].update(payload_kg=-500), "robots[0].capabilities.payload_kg",
-         "robot 'A': payload_kg: -500 kg is impossible: must be ≥ 0 kg"),
-        (lambda d: d["robots"][1]["capabilities"].update(reach_m=-3), "robots[1].capabilities.reach_m", "-3 m is impossible: must be ≥ 0 m"),
-        (lambda d: d["robots"][2]["capabilities"].update(speed_m_s="-1 km/h"), "robots[2].capabilities.speed_m_s",
-         "-0.277778 m/s is impossible: must be ≥ 0 m/s"),
-        (lambda d: d["robots"][0]["capabilities"].update(payload_kg="-0.5 t"), "robots[0].capabilities.payload_kg", "-500 kg is impossible"),
-        (lambda d: d["tasks"][0]["requirements"].update(payload_kg={"min": -100}), "tasks[0].requirements.payload_kg",
-         "task 'Place Wall Panel': payload_kg: min -100 kg is impossible: must be ≥ 0 kg"),
-        (lambda d: d["tasks"][1]["requirements"].update(precision_mm={"max": -1, "hard": False}), "tasks[1].requirements.precision_mm",
-         "max -1 mm is impossible: must be ≥ 0 mm"),
-        (lambda d: d["tasks"][1]["requirements"].update(reach_m=-2), "tasks[1].requirements.reach_m", "min -2 m is impossible"),
-        (lambda d: (d["attributes"].update(lift_t={"kind": "number", "unit": "t", "min": 0, "max": 40}),
-                    d["robots"][0]["capabilities"].update(lift_t="50000 kg")), "robots[0].capabilities.lift_t", "50 t is impossible: must be ≤ 40 t"),
-        (lambda d: (d["attributes"].update(lift_t={"kind": "number", "unit": "t", "max": 40}),
-                    d["tasks"][0]["requirements"].update(lift_t={"min": 41})), "tasks[0].requirements.lift_t", "min 41 t is impossible: must be ≤ 40 t"),
-        (lambda d: d["attributes"].update(lift_t={"kind": "number", "min": 5, "max": 1}), "attributes.lift_t.number", "min 5 is greater than max 1"),
-        (lambda d: d["attributes"].update(lift_t={"kind": "number", "min": float("nan")}), "attributes.lift_t.number.min", "finite"),
-        (lambda d: d["attributes"].update(lift_t={"kind": "number", "max": "heavy"}), "attributes.lift_t.number.max", "valid number"),
-    ],
-)
-def test_physically_impossible_quantities_are_refused(mutate, field, needle):
-    doc = table1()
-    mutate(doc)
-    errs = errors_of(doc)
-    assert any(e["field"] == field and needle in e["message"] for e in errs), errs
 
 
 def test_quantities_at_their_bounds_pass_and_a_redeclared_attribute_has_its_own_range():

@@ -19,9 +19,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from .profiles import DEFAULT_ATTRIBUTES
+from .profiles import DEFAULT_TERRAIN
 
-TERRAIN_LEVELS: tuple[str, ...] = tuple(DEFAULT_ATTRIBUTES["terrain"].levels)  # type: ignore[union-attr]
+TERRAIN_LEVELS: tuple[str, ...] = tuple(DEFAULT_TERRAIN.levels)
 
 # --------------------------------------------------------------------------- robots
 

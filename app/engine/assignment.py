@@ -529,7 +529,7 @@ def _request(r: int, first: Candidate, second: Candidate, results: dict[str, Met
 # --------------------------------------------------------------------------- reasons
 
 
-def closest(matrix: SuitabilityMatrix, rows: Sequence[int], cols: Sequence[int]) -> list[tuple[int, int]]:
+def closest(matrix: SuitabilityMatrix, rows: Sequence[int] | np.ndarray, cols: Sequence[int] | np.ndarray) -> list[tuple[int, int]]:
     """The cells of ``rows`` × ``cols`` from the closest to passing: fewest failed hard requirements
     first, then the smallest normalised shortfall (:meth:`SuitabilityMatrix.shortfall`: how far the
     failed ones miss, by their kinds' margins), then the order of ``rows``, then of ``cols``."""

@@ -80,14 +80,16 @@ def _num(unit: str, description: str) -> NumberAttribute:
     return NumberAttribute(unit=unit, min=0, description=description)
 
 
+DEFAULT_TERRAIN = OrdinalAttribute(
+    levels=["fixed", "flat", "uneven", "rough"],
+    description="Roughest ground the robot works on (fixed: bolted in place).",
+)
+
 DEFAULT_ATTRIBUTES: dict[str, AttributeBase] = {
     "payload_kg": _num("kg", "Largest load the robot can carry or lift."),
     "reach_m": _num("m", "Horizontal reach of the arm, boom or tool."),
     "lift_height_m": _num("m", "Highest point the robot can place a load."),
-    "terrain": OrdinalAttribute(
-        levels=["fixed", "flat", "uneven", "rough"],
-        description="Roughest ground the robot works on (fixed: bolted in place).",
-    ),
+    "terrain": DEFAULT_TERRAIN,
     "speed_m_s": _num("m/s", "Travel speed."),
     "endurance_h": _num("h", "Working time on one battery charge or tank."),
     "footprint_m2": _num("m2", "Ground area the robot occupies."),
@@ -166,7 +168,8 @@ class Vocabulary:
         spec = self.attributes.get(name)
         if spec is None:
             return undetermined(name, raw, f"attribute '{name}' is not declared")
-        return KINDS[spec.kind].requirement(name, spec, raw)
+        req: Requirement = KINDS[spec.kind].requirement(name, spec, raw)
+        return req
 
 
 # --------------------------------------------------------------------------- documents

@@ -4,7 +4,8 @@ For every robot *i* and task *j* the rules compare the robot's Capability Profil
 the task's Task Description, one requirement at a time, and combine the requirements
 into one score.
 
-**One requirement** gets a *fit* in [0, 1]:
+**One requirement** gets a *fit* in [0, 1] from its attribute's kind
+(:mod:`app.engine.capabilities`; each kind's module states its rule):
 
 * a failed **hard** requirement makes the whole cell 0 (infeasible);
 * a failed **soft** requirement has fit ``soft_miss_fit`` (0.25): it lowers the score;
@@ -23,6 +24,12 @@ into one score.
 
 A robot that does not state a declared attribute fails a requirement on it: no number,
 a level below every level, the empty set, false. The rules assume nothing.
+
+**How far a cell misses** (:meth:`SuitabilityMatrix.shortfall`): each kind gives a
+requirement a signed normalised *margin* (≥ 0 passes, −1 misses wholly); a cell's
+shortfall is the sum of ``−margin`` (clipped to [0, 1]) over its failed hard requirements,
+so misses on different kinds compare: 11.5 m/s against ``min 12`` misses by 0.04, a
+missing sensor of two by 0.5.
 
 **The cell score** is the weighted mean of the fits over the task's requirements
 (weights from the Task Description, default 1), or 0 if a hard requirement fails.
@@ -50,8 +57,8 @@ and text values). A robot's undeclared capability is left out of the fallback sc
 
 **Numbers** are compared in float32 with a relative tolerance of 10⁻⁶ (so ``"0.4 t"``
 meets ``min 400 kg``). **Complexity.** Requirements are evaluated per attribute as numpy blocks
-(robots × tasks that name the attribute), O(n_r · Σ_j |requirements_j|) with no Python
-loop over cells. Explanations (:meth:`SuitabilityMatrix.cell`) are built on demand by
+(robots × tasks that name the attribute) by the attribute's kind, O(n_r · Σ_j |requirements_j|)
+with no Python loop over cells. Explanations (:meth:`SuitabilityMatrix.cell`) are built on demand by
 evaluating the same block functions on one robot and one task.
 """
 
@@ -113,7 +120,8 @@ class MarginCurve:
         fall *= t(-(1.0 - self.over_fit) / (self.over_full - self.over_start))
         fall += t(1.0)
         np.maximum(fall, t(self.over_fit), out=fall)
-        return np.minimum(rise, fall, out=rise)
+        fit: np.ndarray = np.minimum(rise, fall, out=rise)
+        return fit
 
 
 @dataclass(frozen=True)
@@ -290,7 +298,8 @@ class SuitabilityMatrix:
     def hard_failures(self) -> np.ndarray:
         """(robots, tasks) number of hard requirements each cell fails (0 for given matrices)."""
         if "hard_failures" in self._s:
-            return self._s["hard_failures"]
+            failures: np.ndarray = self._s["hard_failures"]
+            return failures
         return np.where(self.feasible, 0, 1).astype(np.int16)
 
     def requirement_passes(self, j: int, rows: np.ndarray) -> dict[str, np.ndarray]:
@@ -363,7 +372,7 @@ class SuitabilityMatrix:
                 out.update(self._s["llm"][(i, j)])
                 out["undetermined"] = [c.to_json() for c in comps]
             else:
-                robot_words = robot_keywords(self.scenario.robots[i], self.scenario.capabilities[i])
+                robot_words = robot_keywords(sc.robots[i], sc.capabilities[i])
                 rows = []
                 for c in comps:
                     entry = c.to_json()
@@ -569,11 +578,11 @@ def compute_suitability(scenario: Scenario, rules: SuitabilityRules = DEFAULT_RU
     for name, entries in per_attr.items():
         kind = kind_of(entries[0][1])
         cols = np.array([j for j, _ in entries], dtype=np.int64)
-        reqs = [r for _, r in entries]
-        hard = np.array([r.hard for r in reqs], dtype=bool)
-        weight = np.array([r.weight for r in reqs], dtype=np.float64)
-        arrays, robot_arrays = kind.arrays(reqs, [c.get(name) for c in caps])
-        block = blocks[name] = _Block(name, kind, cols, reqs, hard, weight, arrays, robot_arrays)
+        judged = [r for _, r in entries]
+        hard = np.array([r.hard for r in judged], dtype=np.bool_)
+        weight = np.array([r.weight for r in judged], dtype=np.float64)
+        arrays, robot_arrays = kind.arrays(judged, [c.get(name) for c in caps])
+        block = blocks[name] = _Block(name, kind, cols, judged, hard, weight, arrays, robot_arrays)
         fit, ok = block.evaluate(rules)
         den[cols] += weight
         if hard.all():  # a failed hard requirement zeroes the cell anyway: its fit need not be replaced

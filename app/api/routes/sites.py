@@ -39,7 +39,7 @@ def list_(
 
 
 @router.post("/import", name="import", status_code=201, response_model=SitePublic, responses=problem_responses(409, 413))
-def import_(body: ScenarioDocument, session: SessionDep, user: CurrentUser, settings: SettingsDep) -> Any:  # type: ignore[valid-type]
+def import_(body: ScenarioDocument, session: SessionDep, user: CurrentUser, settings: SettingsDep) -> Any:
     """Create a site with its robots and tasks from one scenario document, in one transaction."""
     data = body.model_dump(exclude_unset=True)
     site = documents.import_scenario(session, data, owner_id=user.key_id, max_grid_side=settings.max_grid_cells_per_side)

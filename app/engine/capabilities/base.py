@@ -63,7 +63,8 @@ class Curve(Protocol):
     """The fit of a passed requirement as a function of its relative headroom (the rules' ``MarginCurve``);
     ``over_start``: the headroom from which over-qualification costs."""
 
-    over_start: float
+    @property
+    def over_start(self) -> float: ...
 
     def fit(self, h: np.ndarray) -> np.ndarray: ...
 

@@ -124,7 +124,8 @@ class SetKind(CapabilityKind[SetAttribute, SetRequirement]):
                     out[rows] += value
             if any_of[:, u].any():
                 hit_any[any_of[:, u]] |= has
-        unmet_any = any_of.any(axis=1)[:, None] & ~hit_any
+        wants_any = np.asarray(any_of.any(axis=1))
+        unmet_any: np.ndarray = wants_any[:, None] & ~hit_any
         return missing, excluded, unmet_any
 
     def evaluate(self, reqs: Arrays, robots: Arrays, curve: Curve) -> tuple[np.ndarray, np.ndarray]:
@@ -135,7 +136,8 @@ class SetKind(CapabilityKind[SetAttribute, SetRequirement]):
     def margin(self, reqs: Arrays, robots: Arrays) -> np.ndarray:
         missing, excluded, unmet_any = self._misses(reqs, robots)
         asked = reqs["all_of"].sum(axis=1) + reqs["none_of"].sum(axis=1) + reqs["any_of"].any(axis=1)
-        return -(missing + excluded + unmet_any) / np.maximum(asked, 1)[:, None]
+        share: np.ndarray = (missing + excluded + unmet_any) / np.maximum(asked, 1)[:, None]
+        return -share
 
     def describe(self, req: SetRequirement) -> str:
         parts = []
