@@ -55,8 +55,8 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from scipy.sparse.csgraph import connected_components
 
 from .allocation import GENERATORS, Candidate, CandidateOptions, RoundProblem, generate_candidates
-from .mapf.grid import Grid
 from .capabilities import kind_of
+from .mapf.grid import Grid
 from .profiles import Scenario
 from .suitability import SuitabilityMatrix
 from .voting import (

@@ -9,8 +9,8 @@ a task's Task Description maps attribute names to requirements. An attribute's *
 parses both and states their form: a number ``500`` or ``"0.5 t"`` against
 ``{"min": 400, "max": "1 t"}``, an ordinal level against ``{"min": "flat"}``, a list of
 names against ``{"all_of": […], "any_of": […], "none_of": […]}``, a boolean against
-``{"equals": true}``; a bare requirement value means the kind's first key (``min``,
-``all_of``, ``equals``).
+``{"equals": true}``; a bare requirement value means ``min`` (numbers, levels),
+``all_of`` (sets) or ``equals`` (booleans).
 
 Every requirement may add ``"hard": false`` (a soft preference; hard is the default)
 and ``"weight": w`` (w > 0, default 1). A requirement on an attribute that nobody
@@ -105,7 +105,6 @@ DEFAULT_ATTRIBUTES: dict[str, AttributeBase] = {
     "outdoor": BooleanAttribute(description="Rated for outdoor work."),
     "notes": TextAttribute(description="Anything else, in words."),
 }
-
 
 
 def _quantities() -> str:

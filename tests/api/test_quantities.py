@@ -69,7 +69,8 @@ def test_declared_ranges_hold_and_a_narrower_range_conflicts_with_existing_robot
     ok = api.client.post(f"{url}/robots", json={"name": "D", "start": [1, 1], "capabilities": {"lift_t": "12000 kg"}}, headers=api.admin)
     assert ok.status_code == 201, ok.text
     heavy = {"name": "E", "start": [2, 1], "capabilities": {"lift_t": 41}}
-    assert "41 t is impossible: must be ≤ 40 t" in fields(problem(api.client.post(f"{url}/robots", json=heavy, headers=api.admin), 422))["capabilities.lift_t"]
+    refused = fields(problem(api.client.post(f"{url}/robots", json=heavy, headers=api.admin), 422))
+    assert "41 t is impossible: must be ≤ 40 t" in refused["capabilities.lift_t"]
     before = counts(api, site)
     narrow = {**attrs, "lift_t": {"kind": "number", "unit": "t", "max": 10}}
     clash = fields(problem(api.client.patch(url, json={"attributes": narrow}, headers=api.admin), 409))

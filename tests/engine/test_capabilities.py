@@ -35,7 +35,8 @@ def test_the_registry_holds_every_kind_once_with_its_declaration_and_requirement
         attribute, raw = samples[name]
         req = vocab.requirement(attribute, raw)
         assert type(req) is kind.requirement_type and kind_of(req) is kind
-        declared = TypeAdapter(AttributeSpec).validate_python({"kind": name, **({"levels": ["a", "b"]} if name == "ordinal" else {})})
+        params = {"levels": ["a", "b"]} if name == "ordinal" else {}
+        declared = TypeAdapter(AttributeSpec).validate_python({"kind": name, **params})
         assert type(declared) is kind.attribute
     for kind in KINDS.values():  # a judged kind implements every method; the text kind parses and describes only
         missing = [m for m in METHODS if getattr(type(kind), m) is getattr(CapabilityKind, m)]
@@ -86,7 +87,8 @@ def test_margins_worked_by_hand():
     assert margins({"max_wind_m_s": {"min": 12}}, wind) == [-0.0417, 1.0, -1.0, -1.0, 0.0]
     # number, max 2 mm: 3 mm is 50 % over; 10 mm is clipped at −1; a range takes the tighter side
     assert margins({"precision_mm": {"max": 2}}, [{"precision_mm": 3}, {"precision_mm": 10}, {"precision_mm": 1}]) == [-0.5, -1.0, 0.5]
-    assert margins({"payload_kg": {"min": 100, "max": 200}}, [{"payload_kg": 150}, {"payload_kg": 250}, {"payload_kg": "0.09 t"}]) == [0.25, -0.25, -0.1]
+    loads = [{"payload_kg": 150}, {"payload_kg": 250}, {"payload_kg": "0.09 t"}]
+    assert margins({"payload_kg": {"min": 100, "max": 200}}, loads) == [0.25, -0.25, -0.1]
     # ordinal on fixed < flat < uneven < rough (3 steps): one level short is −1/3
     terrain = [{"terrain": "flat"}, {"terrain": "rough"}, {}, {"terrain": "fixed"}]
     assert margins({"terrain": {"min": "uneven"}}, terrain) == [-0.3333, 0.3333, -1.0, -0.6667]

@@ -15,7 +15,9 @@ in the order of their modules' names.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Annotated, Literal, Union
+import functools
+import operator
+from typing import TYPE_CHECKING, Annotated, Literal
 
 from pydantic import Field
 
@@ -39,7 +41,7 @@ if TYPE_CHECKING:
     AttributeSpec = AttributeBase
     KindName = str
 else:
-    AttributeSpec = Annotated[Union[tuple(k.attribute for k in KINDS.values())], Field(discriminator="kind")]
+    AttributeSpec = Annotated[functools.reduce(operator.or_, (k.attribute for k in KINDS.values())), Field(discriminator="kind")]
     KindName = Literal[tuple(KINDS)]
 
 __all__ = [
