@@ -58,6 +58,7 @@ class UnitError(ValueError):
 
 
 def known_units() -> list[str]:
+    """Every canonical unit spelling, sorted (for messages)."""
     return sorted(set(_CANONICAL.values()))
 
 
@@ -70,11 +71,16 @@ def canonical_unit(unit: str) -> str:
 
 
 def dimension(unit: str) -> str:
+    """The dimension of ``unit`` (``"mass"``, ``"length"``…); raises :class:`UnitError` if unknown."""
     return _UNITS[canonical_unit(unit).lower()][0]
 
 
 def unit_from_name(name: str) -> str | None:
-    """The unit an attribute name ends in (``payload_kg`` -> ``kg``), or None."""
+    """The unit an attribute name ends in (``payload_kg`` -> ``kg``), or None.
+
+    The last two parts joined by ``/`` are tried first (``speed_m_s`` -> m/s), then the last
+    part unless it is ``in``, ``min`` or ``t`` (those are never taken from a name).
+    """
     parts = name.lower().split("_")
     if len(parts) >= 3:
         two = parts[-2] + "/" + parts[-1]  # speed_m_s -> m/s, speed_km_h -> km/h
@@ -97,7 +103,9 @@ def convert(value: float, from_unit: str, to_unit: str) -> float:
 def parse_quantity(value: object, unit: str | None) -> float:
     """A number, or a ``"<number> <unit>"`` string, as a float in ``unit``.
 
-    With ``unit=None`` (a dimensionless attribute) only plain numbers are accepted.
+    With ``unit=None`` (a dimensionless attribute) only plain numbers are accepted. Booleans,
+    other types, NaN and ±infinity raise :class:`UnitError`; the range of the attribute is its
+    kind's to check (:mod:`app.engine.capabilities.number`).
     """
     if isinstance(value, bool):
         raise UnitError(f"expected a number, got {value!r}")
