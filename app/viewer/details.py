@@ -58,7 +58,8 @@ def _cell_lines(cell: dict[str, Any]) -> list[str]:
 def _schedule_text(task: TaskView) -> str:
     if task.start is None:
         return "not scheduled"
-    return f"round {task.round}, works at steps {task.start}–{task.end}"
+    when = f"works at steps {task.start}–{task.end}"
+    return when if task.round is None else f"round {task.round}, {when}"
 
 
 def robot_details(scene: PlanScene, name: str) -> str:

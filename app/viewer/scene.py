@@ -84,7 +84,7 @@ class _Loose(BaseModel):
 class _ScheduleEntry(_Loose):
     task: str
     robot: str
-    round: int = Field(0, ge=0)
+    round: int | None = Field(None, ge=0)  # None in the continuous schedule
     start: int = Field(ge=0)
     end: int = Field(ge=0)
     location: tuple[int, int]

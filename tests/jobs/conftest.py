@@ -50,7 +50,9 @@ def table1() -> dict[str, Any]:
 
 
 def stuck_site() -> dict[str, Any]:
-    """A corridor 1 cell wide: A must reach [6, 0] past B, who has nowhere to step aside."""
+    """A corridor 1 cell wide: A must reach [6, 0] past B, who has nowhere to step aside. The
+    rounds' CBS cannot prove it and searches until its time limit (the tests plan it with
+    ``schedule: rounds``); the continuous schedule sees it at once (``kind: stuck``)."""
     return {"site": {"name": "corridor", "width": 7, "height": 1},
             "robots": [{"name": "A", "start": [0, 0], "capabilities": {"payload_kg": 500}},
                        {"name": "B", "start": [3, 0], "capabilities": {"payload_kg": 10}}],

@@ -123,7 +123,7 @@ def test_a_pipeline_that_misses_its_checkpoints_is_failed_by_the_heartbeat(jobs_
 
 
 def test_a_worker_that_lost_its_plan_stops_and_writes_nothing(jobs_api_sqlite: Api, ctx: WorkerContext):
-    plan_id = submit(jobs_api_sqlite, stuck_site(), {"time_limit_s": 30})
+    plan_id = submit(jobs_api_sqlite, stuck_site(), {"time_limit_s": 30, "schedule": "rounds"})
     thread, out = in_thread(ctx, plan_id)
     wait_for("the plan to run", lambda: lease.read(ctx.engine, plan_id)["stage"] == "paths")
     with ctx.engine.begin() as conn:  # as if a sweep had given it to another worker after a stall
@@ -135,7 +135,7 @@ def test_a_worker_that_lost_its_plan_stops_and_writes_nothing(jobs_api_sqlite: A
 
 
 def test_shutdown_hands_the_plan_back_or_lets_it_finish(jobs_api_sqlite: Api, ctx: WorkerContext):
-    stuck = submit(jobs_api_sqlite, stuck_site(), {"time_limit_s": 30})
+    stuck = submit(jobs_api_sqlite, stuck_site(), {"time_limit_s": 30, "schedule": "rounds"})
     before = ctx.queue.pending_ids()
     thread, out = in_thread(ctx, stuck)
     wait_for("the plan to run", lambda: lease.read(ctx.engine, stuck)["stage"] == "paths")
@@ -149,7 +149,7 @@ def test_shutdown_hands_the_plan_back_or_lets_it_finish(jobs_api_sqlite: Api, ct
 
     calm = with_settings(ctx, shutdown_grace_seconds=30)
     calm.shutdown = job_module.Shutdown()
-    short = submit(jobs_api_sqlite, stuck_site(), {"time_limit_s": 1.0, "fallback_to_ecbs": False})
+    short = submit(jobs_api_sqlite, stuck_site(), {"time_limit_s": 1.0, "fallback_to_ecbs": False, "schedule": "rounds"})
     thread, out = in_thread(calm, short)
     wait_for("the plan to run", lambda: lease.read(ctx.engine, short)["stage"] == "paths")
     calm.shutdown.begin(30.0)  # a graceful stop with time to spare: the plan ends on its own (at its time limit)

@@ -198,7 +198,7 @@ def test_a_queued_plan_cancels_at_once(jobs_api: Api, start_worker):
 def test_a_running_plan_cancels_at_its_next_checkpoint(jobs_api: Api, start_worker):
     api = jobs_api
     site = import_site(api, stuck_site())
-    plan = post_plan(api, site["id"], {"options": {"time_limit_s": 30}}).json()
+    plan = post_plan(api, site["id"], {"options": {"time_limit_s": 30, "schedule": "rounds"}}).json()
     start_worker(api)
     wait_for("the plan to reach its paths", lambda: plan_of(api, plan["id"])["stage"] == "paths", 20)
     response = api.client.post(f"/v1/plans/{plan['id']}/cancel", headers=api.admin)

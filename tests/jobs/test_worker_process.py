@@ -74,7 +74,7 @@ def test_a_plan_whose_worker_is_killed_is_completed_once_by_another(jobs_api_sql
 def test_a_stopped_worker_hands_its_plan_back_or_finishes_it(jobs_api_sqlite: Api, worker_process, signum: int,
                                                               grace: float, time_limit: float, outcome: str):
     api = jobs_api_sqlite
-    plan_id = submit(api, stuck_site(), {"time_limit_s": time_limit, "fallback_to_ecbs": False})
+    plan_id = submit(api, stuck_site(), {"time_limit_s": time_limit, "fallback_to_ecbs": False, "schedule": "rounds"})
     proc = worker_process(process_env(api, HVBTA_SHUTDOWN_GRACE_SECONDS=str(grace)))
     wait_for("the plan to run", lambda: row(api, plan_id)["stage"] == "paths", timeout=60)
     sent = time.monotonic()
@@ -99,7 +99,7 @@ def test_concurrency_runs_several_worker_processes(jobs_api_sqlite: Api, worker_
     api = jobs_api_sqlite
     proc = worker_process(process_env(api), "--concurrency", "2")
     wait_for("both workers to start", lambda: proc.text().count("taking plans from") == 2, timeout=60)
-    plans = [submit(api, stuck_site(), {"time_limit_s": 1.0, "fallback_to_ecbs": False}) for _ in range(2)]
+    plans = [submit(api, stuck_site(), {"time_limit_s": 1.0, "fallback_to_ecbs": False, "schedule": "rounds"}) for _ in range(2)]
     for plan_id in plans:
         wait_for(f"plan {plan_id} to end", lambda: row(api, plan_id)["status"] in FINAL, timeout=60)
     assert len({row(api, i)["worker_id"] for i in plans}) == 2  # one plan each, at the same time
