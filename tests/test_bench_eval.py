@@ -35,7 +35,7 @@ def quick(tmp_path_factory) -> Path:
 
 
 def test_quick_writes_every_output(quick):
-    for name in ("runs.csv", "llm.csv", "README.md", "ratio.png", "paths.png", "balance.png", "stages.png"):
+    for name in ("runs.csv", "llm.csv", "schedule.csv", "README.md", "ratio.png", "paths.png", "balance.png", "stages.png"):
         assert (quick / name).is_file(), name
     for name in ("ratio.png", "paths.png", "balance.png", "stages.png"):
         data = (quick / name).read_bytes()
@@ -46,6 +46,15 @@ def test_quick_writes_every_output(quick):
     assert "## The LLM stage" in report and "## Summary over all runs" in report
     assert "total ÷ best method's" in report and "per-round ratio" in report
     assert "ratio to optimal" not in report
+    # the headline: plans over time, before the definitions of the assignment comparison
+    assert report.index("## Plans over time (the headline)") < report.index("## Definitions")
+    rows = _rows(quick / "schedule.csv")
+    assert {r["family"] for r in rows} == {"generated", "chains"} and len(rows) == 8
+    assert {r["size"] for r in rows if r["family"] == "chains"} == {"10x30", "20x60"}
+    for r in rows:
+        assert r["status"] == "succeeded" and r["valid"] == "True"
+        assert float(r["vs_dispatcher"]) == pytest.approx(int(r["makespan"]) / int(r["dispatcher"]), abs=1e-4)
+        assert float(r["fit_vs_rounds"]) >= 0.98
 
 
 def test_quick_numbers_are_sane(quick):
@@ -93,7 +102,7 @@ def test_quick_llm_comparison(quick):
     assert all(r["ratio_to_best_total"] == "" for r in on)  # its matrix holds the LLM's scores
 
 
-SMALL = ("--sizes", "10x20", "--seeds", "1", "--methods", "hybrid,greedy", "--no-llm")
+SMALL = ("--sizes", "10x20", "--seeds", "1", "--methods", "hybrid,greedy", "--no-llm", "--no-schedule")
 
 
 def test_default_out_is_var_evaluation_under_the_cwd(tmp_path, monkeypatch):
@@ -117,6 +126,7 @@ def test_no_llm_leaves_llm_outputs_alone(tmp_path):
     fresh = tmp_path / "fresh"
     assert _run(*SMALL, "--out", str(fresh)).exit_code == 0
     assert not (fresh / "llm.csv").exists()
+    assert not (fresh / "schedule.csv").exists() and "Plans over time" not in (fresh / "README.md").read_text()
 
 
 def test_deterministic_except_timings(tmp_path):
@@ -124,7 +134,7 @@ def test_deterministic_except_timings(tmp_path):
     for k in range(2):
         out = tmp_path / f"run{k}"
         result = _run("--sizes", "10x20", "--seeds", "4", "--methods", "hybrid,greedy,random-voting", "--no-llm",
-                      "--out", str(out))
+                      "--no-schedule", "--out", str(out))
         assert result.exit_code == 0, result.output
         outs.append([{k: v for k, v in r.items() if k not in TIMING} for r in _rows(out / "runs.csv")])
     assert outs[0] == outs[1]

@@ -1,6 +1,11 @@
-"""``hvbta bench eval``: HVBTA against the baselines on generated construction sites (issue 9).
+"""``hvbta bench eval``: HVBTA against the baselines on generated construction sites.
 
-For every size (``ROBOTSxTASKS``) and seed, one scenario from
+The headline (``--schedule``, on by default) is plans over time: every scenario and a work
+package of dependency chains per size, planned with the continuous schedule against the
+list-scheduling dispatcher, the rounds and (small sites) CP-SAT (:mod:`app.bench.schedule`),
+written to ``schedule.csv`` and at the top of the report.
+
+Then the assignment methods, in the paper's rounds: for every size (``ROBOTSxTASKS``) and seed, one scenario from
 :func:`app.engine.scenarios.generate` (with a share of free-text tasks), planned whole —
 suitability → assignment in rounds → CBS paths — by every method of
 :data:`app.engine.evaluation.METHODS` with the LLM stage off (free-text cells keep the keyword
@@ -8,7 +13,7 @@ fallback); then the hybrid once more with the LLM stage and the adjudicator agai
 tests' local OpenAI-compatible server (``tests/llm/fake_llm.py``, so it needs a checkout),
 whose canned model scores a robot 0.75–0.95 when it meets the fixed requirements of the
 archetype the free-text task stands for and 0 otherwise. Writes ``runs.csv`` (one row per
-plan), ``llm.csv`` (one row per scenario; only with the LLM comparison on), ``README.md`` (the
+plan), ``llm.csv`` (one row per scenario; only with the LLM comparison on), ``schedule.csv``, ``README.md`` (the
 report, the exact command and seeds at the top) and PNG plots to ``--out`` (default
 ``var/evaluation``; the committed report is made with ``--out docs/evaluation``), and prints the summary table. Deterministic
 per seed except the timings. Offline: the LLM server is local.
@@ -148,10 +153,13 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("--out", "out", type=click.Path(path_type=Path), default=DEFAULT_OUT, show_default=True,
               help="Directory for runs.csv, llm.csv, README.md and the PNG plots "
                    "(the committed report: --out docs/evaluation).")
+@click.option("--schedule/--no-schedule", "with_schedule", default=True, show_default=True,
+              help="Also compare the continuous plans' makespan with the dispatcher, the rounds and CP-SAT, on the "
+                   "scenarios and on work packages of dependency chains (the report's headline).")
 @click.option("--quick", is_flag=True, help=f"Small grid ({QUICK_SIZES}, seeds {QUICK_SEEDS}) unless given.")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
 def command(sizes: str | None, seeds: str | None, layout: str, free_text_share: float, methods_text: str | None,
-            planner: str, time_limit: float, llm: bool, out: Path, quick: bool, fmt: str) -> None:
+            planner: str, time_limit: float, llm: bool, out: Path, with_schedule: bool, quick: bool, fmt: str) -> None:
     """Compare HVBTA with the optimal matcher, greedy, auction and random-candidate voting."""
     from app.engine.evaluation import METHODS
 
@@ -169,18 +177,27 @@ def command(sizes: str | None, seeds: str | None, layout: str, free_text_share: 
     load_before = os.getloadavg()
     runs, llm_rows = _run_grid(size_list, seed_list, layout, free_text_share, methods, planner, time_limit,
                                fake_llm, show)
+    schedule_rows = _schedule_grid(size_list, seed_list, time_limit, show) if with_schedule else []
     elapsed = time.perf_counter() - started
     meta = {"command": _command_line(click.get_current_context()), "sizes": [f"{r}x{t}" for r, t in size_list], "seeds": seed_list,
             "layout": layout, "free_text_share": free_text_share, "planner": planner, "time_limit_s": time_limit,
             "methods": methods, "llm": llm, "elapsed_s": elapsed, "load_before": load_before,
             "load_after": os.getloadavg(), "cpus": os.cpu_count(), "python": sys.version.split()[0],
             "platform": sys.platform}
-    write_outputs(out, runs, llm_rows, meta)
+    write_outputs(out, runs, llm_rows, meta, schedule_rows)
     if fmt == "json":
         import json
 
-        click.echo(json.dumps({"meta": meta, "summary": summary_rows(runs)}, indent=1, default=str))
+        from app.bench.schedule import summary as schedule_summary
+
+        click.echo(json.dumps({"meta": meta, "summary": summary_rows(runs), "schedule": schedule_summary(schedule_rows)},
+                              indent=1, default=str))
         return
+    if schedule_rows:
+        from app.bench.schedule import SUMMARY_KEYS, summary, table
+
+        click.echo(table(summary(schedule_rows), SUMMARY_KEYS))
+        click.echo("")
     click.echo(summary_table(runs))
     click.echo(f"{len(runs)} plans, {len(size_list)} sizes × {len(seed_list)} seeds, {elapsed:.1f} s; wrote {out}/")
 
@@ -237,6 +254,24 @@ def _run_grid(size_list: list[tuple[int, int]], seed_list: list[int], layout: st
         if server is not None:
             server.stop()
     return runs, llm_rows
+
+
+def _schedule_grid(size_list: list[tuple[int, int]], seed_list: list[int], time_limit: float,
+                   show: bool) -> list[dict[str, Any]]:
+    """The plans-over-time comparison (:mod:`app.bench.schedule`): every size and seed as a
+    generated site, and as a work package of chains with 1.5 × the tasks."""
+    from app.bench.schedule import compare, scenario_of
+
+    rows = []
+    for family in ("generated", "chains"):
+        for r, t in size_list:
+            tasks = t if family == "generated" else (3 * t + 1) // 2
+            for seed in seed_list:
+                if show:
+                    click.echo(f"  … {family} {r}x{tasks} seed {seed}: continuous, rounds, dispatcher, CP-SAT", err=True)
+                rows.append(compare(scenario_of(family, r, tasks, seed), time_limit_s=time_limit, rounds=True,
+                                    cpsat_max_tasks=30, cpsat_time_s=30.0, family=family, seed=seed))
+    return rows
 
 
 def _with_best(row: dict[str, Any], ratio: float | None) -> dict[str, Any]:

@@ -387,11 +387,36 @@ def report(runs: Sequence[dict[str, Any]], llm_rows: Sequence[dict[str, Any]], m
     return "\n".join(parts)
 
 
+def schedule_section(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The report's headline: the continuous plans' makespan against the dispatcher, the rounds
+    and CP-SAT, and their fit against the rounds' (``app/bench/schedule.py``)."""
+    from app.bench.schedule import ROW_KEYS, SUMMARY_KEYS, summary, table
+
+    return [
+        "## Plans over time (the headline)",
+        "",
+        ("Every scenario above, and a work package of dependency chains per size (deliver → lift → fasten + weld → "
+         "inspect per module, lifts stacking; 1.5 × the tasks), planned with the default continuous schedule "
+         "(collision-free paths), the rounds, the hand-written list-scheduling dispatcher (no collisions) and, up to "
+         "30 tasks, CP-SAT. `vs_dispatcher` = the plan's makespan ÷ the dispatcher's; `fit_vs_rounds` = total "
+         "suitability ÷ the rounds'; rows in [`schedule.csv`](schedule.csv)."),
+        "",
+        "```", table(summary(list(rows)), SUMMARY_KEYS), "```", "",
+        "<details><summary>per plan</summary>", "", "```", table(list(rows), ROW_KEYS), "```", "", "</details>", "",
+    ]
+
+
 def write_outputs(out: Path, runs: Sequence[dict[str, Any]], llm_rows: Sequence[dict[str, Any]],
-                  meta: dict[str, Any]) -> None:
+                  meta: dict[str, Any], schedule_rows: Sequence[dict[str, Any]] = ()) -> None:
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "runs.csv", runs)
     if meta.get("llm", True):  # with the LLM comparison off, an earlier llm.csv is left as it was
         write_csv(out / "llm.csv", llm_rows)
+    if schedule_rows:
+        write_csv(out / "schedule.csv", schedule_rows)
     write_plots(out, runs)
-    (out / "README.md").write_text(report(runs, llm_rows, meta) + "\n")
+    text = report(runs, llm_rows, meta)
+    if schedule_rows:  # the headline goes first, after the command
+        head, sep, rest = text.partition("## Definitions")
+        text = head + "\n".join(schedule_section(schedule_rows)) + "\n" + sep + rest
+    (out / "README.md").write_text(text + "\n")
