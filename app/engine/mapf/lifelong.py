@@ -30,7 +30,8 @@ the cell when it is free, in the order of the tasks' estimated starts; a robot w
 estimated start is earlier takes the cell from a robot that has not started there (which
 then waits aside). A robot resting on a cell someone needs — done with its work, or waiting
 for another cell — is sent to the nearest **parking** cell that is nobody's goal (and, where
-possible, no pending task's cell). If a prioritized search finds no path because resting
+possible, no pending task's cell); a robot done with its last task among work still to do (on
+a task cell, or next to one) parks at once, to keep the work area clear. If a prioritized search finds no path because resting
 robots wall it in, those robots are parked off the robot's shortest path and it tries again;
 a path much longer than the shortest one (:data:`DETOUR_STEPS`, :data:`DETOUR_SHARE`) asks
 the robots on the shortest one that are only waiting (for dependencies or a cell, or with
@@ -183,6 +184,7 @@ class _Lifelong:
         self.started: dict[int, int | None] = {r: None for r in self.agents}
         self.stalled: set[int] = set()  # robots whose goal is walled in by robots at work: re-tried at every event
         self.staged: dict[int, int] = {}  # robot → the cell it waits next to
+        self.clear_done = True  # a robot done with its work leaves a busy spot (measured: half the path time at 1,000 robots)
         self.waiting: dict[int, list[int]] = {}
         self.table = Reservations()
         for r in self.agents:
@@ -290,6 +292,10 @@ class _Lifelong:
             return
         self._park(o, t, avoid=())
         self._set_goal(r, want, 1)
+
+    def _pending_near(self, cell: int) -> int:
+        """Pending tasks on the cells next to ``cell``."""
+        return sum(self.pending_cells.get(v, 0) for v in self.neighbors[cell])
 
     def _wait_for(self, r: int, cell: int, t: int) -> None:
         """Robot r waits for ``cell``: in the queue of the cell, on a *staging* cell next to it
@@ -566,6 +572,8 @@ class _Lifelong:
         self.k[r] += 1
         self.free[r] = t
         self.started[r] = None
+        if self.visit(r) is None and self.clear_done and self.pending_cells.get(c, 0) + self._pending_near(c) > 0:
+            self._park(r, t, avoid=())  # done: clear the work area for the robots still at work
 
     def _mark_started(self, t: int) -> None:
         for r in self.agents:
