@@ -14,7 +14,7 @@ Improvements, each switchable in :class:`CbsOptions`:
                 conflicts with MDDs and split on a cardinal one first (both children
                 cost more), then semi-cardinal, then non-cardinal, after target
                 conflicts and before kind (corridor, rectangle, plain) and time
-                (:func:`~.tree.selection_key`).
+                (:mod:`.selection`).
 ``bypass``      ICBS bypassing: when a child of a non-cardinal split has the parent's
                 cost and fewer conflicting pairs, the parent adopts its paths instead
                 of branching.
@@ -40,43 +40,48 @@ Improvements, each switchable in :class:`CbsOptions`:
                 parent's MDD minus the new constraint by dynamic programming (same
                 objective as the low level, fewest conflicts) and keep the pruned
                 MDD for the child; fall back to the low level when the cost must rise.
+``selection``   the conflict selection rule by name (:mod:`.selection`; default
+                ``target-first``).
 
 Open list order: ``f = g + h``, then fewer conflicting pairs, then smaller ``h``,
-then generation order. Node limit, time limit and cancellation are polled in
-the loop and inside the low level; the lower bound reported on a stop is the
-smallest ``f`` left in the open list. The search is written against
-:class:`~.environment.Environment` only.
+then generation order. The loop, the root and the children are those of
+:class:`~.highlevel.ConflictSearch` (shared with ECBS); this module is CBS's policy.
+Node limit, time limit and cancellation are polled in the loop and inside the low
+level; the lower bound reported on a stop is the smallest ``f`` left in the open
+list. The search is written against :class:`~.environment.Environment` only.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from heapq import heappop, heappush
 from typing import Any
 
-from .conflicts import CONFLICT_NAMES, EDGE_CONFLICT, TARGET_CONFLICT, VERTEX_CONFLICT, Conflict, all_conflicts, set_row
+from .conflicts import EDGE_CONFLICT, TARGET_CONFLICT, VERTEX_CONFLICT, Conflict
 from .constraints import EDGE, LENGTH_LE, NO_LIMIT, POSITIVE, RANGE, VERTEX, Constraint
 from .corridor import corridor_conflict
 from .environment import Environment, SubEnvironment
 from .heuristics import vertex_cover, weighted_vertex_cover
+from .highlevel import ConflictSearch, Planned, RootPaths, SearchOutcome
 from .lowlevel import Budget, SearchStopped
 from .mdd import Mdd
+from .selection import DEFAULT_RULE, RULES
 from .tree import (
     CARDINAL,
     NON_CARDINAL,
     PRIORITY_NAMES,
     SEMI_CARDINAL,
     Node,
-    agents_to_replan,
     branches,
     cardinal_sides,
     changed_agents,
     classify,
     constraints_for,
-    selection_key,
 )
+
+__all__ = ["CBS", "CbsOptions", "SearchOutcome"]
 
 HEURISTICS = ("none", "cg", "dg", "wdg")
 RECTANGLE_PRIORITY = {2: CARDINAL, 1: SEMI_CARDINAL, 0: NON_CARDINAL}
@@ -96,6 +101,7 @@ class CbsOptions:
     mdd_replan: bool = True
     disjoint_splitting: bool = False
     pair_node_limit: int = 10
+    selection: str = DEFAULT_RULE
 
     @classmethod
     def parse(cls, options: CbsOptions | Mapping[str, Any] | None) -> CbsOptions:
@@ -114,6 +120,9 @@ class CbsOptions:
             if key == "heuristic":
                 if value not in HEURISTICS:
                     raise ValueError(f"options.heuristic: must be one of {', '.join(HEURISTICS)}, not {value!r}")
+            elif key == "selection":
+                if value not in RULES:
+                    raise ValueError(f"options.selection: must be one of {', '.join(RULES)}, not {value!r}")
             elif key == "pair_node_limit":
                 if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                     raise ValueError(f"options.pair_node_limit: must be a whole number ≥ 1, not {value!r}")
@@ -126,20 +135,10 @@ class CbsOptions:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-@dataclass
-class SearchOutcome:
-    """What a high-level search found: ``status`` is ``solved``, ``timeout`` or ``infeasible``."""
-
-    status: str
-    paths: list[tuple[int, ...]] | None
-    cost: int | None
-    lower_bound: int
-    stopped_by: str | None = None
-    stats: dict[str, Any] = field(default_factory=dict)
-
-
-class CBS:
+class CBS(ConflictSearch):
     """One optimal search over ``env``; call :meth:`search` once."""
+
+    algo = "cbs"
 
     def __init__(
         self,
@@ -148,89 +147,31 @@ class CBS:
         *,
         budget: Budget | None = None,
         progress: Callable[[dict], None] | None = None,
-        initial_paths: list[tuple[int, ...]] | None = None,
         node_limit: int | None = None,
         progress_every_s: float = 0.5,
         memo: dict | None = None,
+        root: RootPaths | None = None,
+        incremental_cat: bool = True,
     ):
-        self.env = env
         self.o = options or CbsOptions()
-        self.budget = budget or Budget()
-        self.progress = progress
-        self.progress_every_s = progress_every_s
-        self.initial_paths = initial_paths
-        self.node_limit = node_limit
-        self.n = env.num_agents
+        super().__init__(env, conflict_avoidance=self.o.conflict_avoidance, bypass=self.o.bypass, budget=budget,
+                         progress=progress, node_limit=node_limit, progress_every_s=progress_every_s, root=root,
+                         incremental_cat=incremental_cat)
+        self.rule = RULES[self.o.selection]
         self.memo: dict = memo if memo is not None else {}
         self.open: list = []
-        self.serial = 0
-        self.ll = [0]
-        self.counts: dict[str, int] = {
-            "high_level_expanded": 0, "high_level_generated": 0, "low_level_searches": 0,
-            "mdds_built": 0, "mdd_replans": 0, "bypasses": 0, "pair_searches": 0, "pair_memo_hits": 0, "dependency_checks": 0,
-            "disjoint_splits": 0,
-        }
-        self.split_kind = {name: 0 for name in CONFLICT_NAMES.values()}
+        self.lower = 0
+        self.counts.update({"mdds_built": 0, "mdd_replans": 0, "pair_searches": 0, "pair_memo_hits": 0,
+                            "dependency_checks": 0, "disjoint_splits": 0})
         self.split_class = {name: 0 for name in PRIORITY_NAMES.values()}
-        self.seconds = {"low_level": 0.0, "mdd": 0.0, "heuristic": 0.0, "conflicts": 0.0, "corridor": 0.0, "rectangle": 0.0}
+        self.seconds.update({"mdd": 0.0, "heuristic": 0.0, "corridor": 0.0, "rectangle": 0.0})
         self.root_g = 0
         self.root_h = 0
-        self.started = 0.0
 
-    # ------------------------------------------------------------------ search
+    # ------------------------------------------------------------------ policy
 
-    def search(self) -> SearchOutcome:
-        self.started = time.perf_counter()
-        try:
-            root = self._root()
-        except SearchStopped as stop:
-            return self._outcome("timeout", None, stop.reason, 0)
-        if root is None:
-            return self._outcome("infeasible", None, None, 0)
-        self._push(root)
-        last_progress = self.started
-        lower = root.g
-        popped: Node | None = None
-        try:
-            while self.open:
-                self.budget.check()
-                if self.node_limit is not None and self.counts["high_level_expanded"] >= self.node_limit:
-                    return self._outcome("timeout", None, "node_limit", self._lower(lower))
-                if self.progress is not None:
-                    now = time.perf_counter()
-                    if now - last_progress >= self.progress_every_s:
-                        last_progress = now
-                        self.progress(self._progress_report(lower))
-                f, _, _, _, node = heappop(self.open)
-                popped = node
-                if f > lower:
-                    lower = f
-                if not node.conflicts:
-                    return self._solution(node)
-                if not node.h_done:
-                    h = self._heuristic(node)
-                    node.h_done = True
-                    if h is None:  # a pair of agents has no joint solution here
-                        popped = None
-                        continue
-                    if h > node.h:
-                        node.h = h
-                        self._push(node, renew=False)
-                        popped = None
-                        continue
-                self.counts["high_level_expanded"] += 1
-                solved = self._expand(node)
-                popped = None
-                if solved is not None:
-                    return self._solution(solved)
-        except SearchStopped as stop:
-            if popped is not None:
-                self._push(popped, renew=False)
-            return self._outcome("timeout", None, stop.reason, self._lower(lower))
-        return self._outcome("infeasible", None, None, lower)
-
-    def _lower(self, lower: int) -> int:
-        return max(lower, self.open[0][0]) if self.open else lower
+    def _after_root(self, root: Node) -> None:
+        self.root_g = self.lower = root.g
 
     def _push(self, node: Node, renew: bool = True) -> None:
         if renew:
@@ -239,76 +180,69 @@ class CBS:
             self.counts["high_level_generated"] += 1
         heappush(self.open, (node.g + node.h, node.npairs, node.h, node.serial, node))
 
-    def _root(self) -> Node | None:
-        env, n = self.env, self.n
-        if self.initial_paths is not None:
-            paths = list(self.initial_paths)
-            occ = env.occupancy(paths)
-        else:
-            paths = []
-            occ = None
-            planned: list[int] = []
-            for a in range(n):
-                table = env.table(a, ())
-                cat = env.cat(occ, a, planned) if (self.o.conflict_avoidance and planned) else None
-                res = self._plan(a, table, cat)
-                if res is None:
-                    return None
-                paths.append(res[0])
-                planned.append(a)
-                occ = env.occupancy(paths)
-        node = Node(None, (), paths, occ)
-        t0 = time.perf_counter()
-        node.set_conflicts(all_conflicts(occ, [len(p) for p in paths]))
-        self.seconds["conflicts"] += time.perf_counter() - t0
-        self.root_g = node.g
+    def _bound(self) -> int | None:
+        if not self.open:
+            return None
+        return max(self.lower, self.open[0][0])
+
+    def _pop(self) -> Node:
+        f, _, _, _, node = heappop(self.open)
+        if f > self.lower:
+            self.lower = f
         return node
 
-    def _plan(self, agent: int, table, cat):
-        t0 = time.perf_counter()
-        self.counts["low_level_searches"] += 1
-        try:
-            return self.env.plan(agent, table, cat, budget=self.budget, counter=self.ll)
-        finally:
-            self.seconds["low_level"] += time.perf_counter() - t0
+    def _ready(self, node: Node) -> bool:
+        """The heuristic is computed when a node is first popped; a node whose ``f`` grew is re-queued."""
+        if node.h_done:
+            return True
+        h = self._heuristic(node)
+        node.h_done = True
+        if h is None:  # a pair of agents has no joint solution here
+            return False
+        if h > node.h:
+            node.h = h
+            self._push(node, renew=False)
+            return False
+        return True
 
-    # ------------------------------------------------------------------ expansion
+    def _solved_bound(self, node: Node, lower: int) -> int:
+        return node.g
 
-    def _expand(self, node: Node) -> Node | None:
-        """Split ``node`` on its best conflict (bypassing where allowed); a solved node is returned."""
-        while True:
-            if not node.conflicts:
-                return node
-            self._classify(node)
-            conflict = self._choose(node)
-            prio = node.prio.get(conflict, NON_CARDINAL)
-            base = self.env.cat_base(node.occ) if self.o.conflict_avoidance else None
-            positive = self._positive_agent(node, conflict) if self.o.disjoint_splitting else None
-            if positive is not None:
-                self.counts["disjoint_splits"] += 1
-            children = [self._child(node, cons, base) for cons in branches(conflict, self.o.target_reasoning, positive)]
-            self.split_kind[CONFLICT_NAMES[conflict[0]]] += 1
-            self.split_class[PRIORITY_NAMES[prio]] += 1
-            if self.o.bypass and prio != CARDINAL:
-                adopted = next(
-                    (c for c in children if c is not None and c.g == node.g and c.npairs < node.npairs), None
-                )
-                if adopted is not None:
-                    self.counts["bypasses"] += 1
-                    node.paths, node.occ = adopted.paths, adopted.occ
-                    node.conflicts, node.npairs = adopted.conflicts, adopted.npairs
-                    node.prio = {c: p for c, p in adopted.prio.items()}
-                    continue
-            for child in children:
-                if child is not None:
-                    self._push(child)
-            return None
+    def _stopped_bound(self, interrupted: Node | None) -> int:
+        if interrupted is not None:
+            self._push(interrupted, renew=False)
+        return max(self.lower, self.open[0][0]) if self.open else self.lower
+
+    def _infeasible_bound(self) -> int:
+        return self.lower
+
+    def _open_size(self) -> int:
+        return len(self.open)
+
+    def _prepare_split(self, node: Node) -> None:
+        self._classify(node)
+
+    def _branches(self, node: Node, conflict: Conflict) -> list[tuple[Constraint, ...]]:
+        positive = self._positive_agent(node, conflict) if self.o.disjoint_splitting else None
+        if positive is not None:
+            self.counts["disjoint_splits"] += 1
+        self.split_class[PRIORITY_NAMES[node.prio.get(conflict, NON_CARDINAL)]] += 1
+        return branches(conflict, self.o.target_reasoning, positive)
+
+    def _adoptable(self, node: Node, conflict: Conflict, child: Node) -> bool:
+        """ICBS bypass: a child of a non-cardinal split with the parent's cost and fewer conflicting pairs."""
+        return node.prio.get(conflict, NON_CARDINAL) != CARDINAL and child.g == node.g and child.npairs < node.npairs
+
+    def _adopt(self, node: Node, child: Node) -> None:
+        node.paths, node.occ = child.paths, child.occ
+        node.conflicts, node.npairs = child.conflicts, child.npairs
+        node.prio = dict(child.prio)
 
     def _positive_agent(self, node: Node, conflict: Conflict) -> int | None:
         """Disjoint splitting: the agent of a vertex or edge conflict that gets the positive
         constraint: the side whose MDD is a singleton there (the one that needs the cell),
         else the one with the narrower MDD level, else ``a1``."""
-        kind, a1, a2, _, _, t = conflict[:6]
+        kind, a1, a2, t = conflict.kind, conflict.a1, conflict.a2, conflict.t
         if kind not in (VERTEX_CONFLICT, EDGE_CONFLICT):
             return None
         c1, c2 = cardinal_sides(conflict, lambda a: self._mdd(node, a))
@@ -320,69 +254,45 @@ class CBS:
                 return a2
         return a1
 
-    def _child(self, parent: Node, new: tuple[Constraint, ...], base) -> Node | None:
-        env = self.env
-        constraint = new[0]
-        replan = agents_to_replan(constraint, parent.occ)
-        paths = list(parent.paths)
-        occ = parent.occ
-        child = Node(parent, new, paths, occ)
-        reused: dict[int, Mdd] = {}
-        for k, a in enumerate(replan):
-            table = env.table(a, constraints_for(child, a))
-            if base is not None and k > 0:
-                base = env.cat_base(occ)
-            cat = base.for_agent(a, env.goals[a]) if base is not None else None
-            res = None
-            mdd = parent.mdds.get(a) if self.o.mdd_replan else None
-            spec = self._mdd_constraint(new, a) if mdd is not None else None
-            if spec is not None:
-                t0 = time.perf_counter()
-                out = env.replan_in_mdd(mdd, table, cat, **spec)
-                self.seconds["mdd"] += time.perf_counter() - t0
-                if out is not None:
-                    self.counts["mdd_replans"] += 1
-                    res = out[:2]
-                    reused[a] = out[2]
-            if res is None:
-                res = self._plan(a, table, cat)
-            if res is None:
-                return None
-            paths[a] = res[0]
-            occ = set_row(occ, a, res[0])
-        child.occ = occ
-        child.g = parent.g + sum(len(paths[a]) - len(parent.paths[a]) for a in replan)
-        t0 = time.perf_counter()
+    def _replan(self, parent: Node, child: Node, agent: int, table, cat) -> Planned | None:
+        """Inside the parent's MDD when the agent can keep its cost (``mdd_replan``), else the low level."""
+        mdd = parent.mdds.get(agent) if self.o.mdd_replan else None
+        spec = self._mdd_constraint(child.new, agent) if mdd is not None else None
+        if spec is not None:
+            t0 = time.perf_counter()
+            out = self.env.replan_in_mdd(mdd, table, cat, **spec)
+            self.seconds["mdd"] += time.perf_counter() - t0
+            if out is not None:
+                self.counts["mdd_replans"] += 1
+                child.mdds[agent] = out[2]
+                return out[0], len(out[0]) - 1
+        return self._plan(agent, table, cat)
+
+    def _finish_child(self, parent: Node, child: Node, replan: list[int]) -> None:
+        """Priorities of the kept conflicts, the MDDs still exact, the WDG weights, path-max ``h``."""
         gone = set(replan)
-        kept = [c for c in parent.conflicts if c[1] not in gone and c[2] not in gone]
-        lengths = [len(p) for p in paths]
-        seen: set[int] = set()
-        for a in replan:
-            kept += env.conflicts_of(occ, lengths, a, [b for b in range(self.n) if b != a and b not in seen])
-            seen.add(a)
-        child.set_conflicts(kept)
-        child.prio = {c: p for c, p in parent.prio.items() if c[1] not in gone and c[2] not in gone}
-        self.seconds["conflicts"] += time.perf_counter() - t0
-        if constraint[0] == LENGTH_LE:
+        child.prio = {c: p for c, p in parent.prio.items() if c.a1 not in gone and c.a2 not in gone}
+        constraint = child.new[0]
+        if constraint.kind == LENGTH_LE:
             # everyone else is kept off the cell from t on: MDDs through it are no longer exact
-            cell, t_from = constraint[2], constraint[4]
+            cell, t_from = constraint.cell, constraint.t
             stale = gone | {b for b, m in parent.mdds.items()
-                            if b != constraint[1] and any(cell in m.levels[t] for t in range(t_from, m.cost + 1))}
-        elif constraint[0] == POSITIVE:
+                            if b != constraint.agent and any(cell in m.levels[t] for t in range(t_from, m.cost + 1))}
+        elif constraint.kind == POSITIVE:
             stale = gone | self._positive_stale(constraint, parent.mdds)
         else:
             stale = gone | set(changed_agents(constraint, self.n))
+        reused = child.mdds
         child.mdds = {a: m for a, m in parent.mdds.items() if a not in stale}
         child.mdds.update(reused)
         child.pair_w = {p: w for p, w in parent.pair_w.items() if p[0] not in stale and p[1] not in stale}
         child.h = max(0, parent.g + parent.h - child.g)
-        return child
 
     @staticmethod
     def _positive_stale(constraint: Constraint, mdds: dict[int, Mdd]) -> set[int]:
         """The agents whose MDD a positive constraint cuts: the pinned agent unless it is a
         singleton there; anyone else whose MDD holds the banned cells or the reverse move."""
-        _, p, v, u, t = constraint
+        p, v, u, t = constraint.agent, constraint.cell, constraint.cell2, constraint.t
         out: set[int] = set()
         for b, m in mdds.items():
             if u < 0:
@@ -403,8 +313,8 @@ class CBS:
     def _mdd_constraint(new: tuple[Constraint, ...], agent: int) -> dict | None:
         """How the child's constraints cut ``agent``'s MDD, or None when its cost must rise."""
         if len(new) > 1:  # a rectangle barrier: vertex constraints on one agent
-            if all(c[0] == VERTEX and c[1] == agent for c in new):
-                return {"vertices": [(c[2], c[4]) for c in new]}
+            if all(c.kind == VERTEX and c.agent == agent for c in new):
+                return {"vertices": [(c.cell, c.t) for c in new]}
             return None
         kind, a, v, u, t = new[0]
         if kind == VERTEX and a == agent:
@@ -452,7 +362,7 @@ class CBS:
         for c in todo:
             prio = classify(c, lambda a: self._mdd(node, a))
             node.prio[c] = prio
-            if self.o.corridor_reasoning and c[0] != TARGET_CONFLICT:
+            if self.o.corridor_reasoning and c.kind != TARGET_CONFLICT:
                 t0 = time.perf_counter()
                 cc = corridor_conflict(c, node.paths, self.env.degree, table_of, travel)
                 self.seconds["corridor"] += time.perf_counter() - t0
@@ -461,19 +371,20 @@ class CBS:
                     del node.prio[c]
                     node.prio[cc] = prio
                     continue
-            if self.o.rectangle_reasoning and c[0] == VERTEX_CONFLICT and prio != CARDINAL:
+            if self.o.rectangle_reasoning and c.kind == VERTEX_CONFLICT and prio != CARDINAL:
                 t0 = time.perf_counter()
-                rc = self.env.rectangle(node.paths, c[1], c[2], c[3], c[5], self._mdd(node, c[1]), self._mdd(node, c[2]))
+                rc = self.env.rectangle(node.paths, c.a1, c.a2, c.cell, c.t, self._mdd(node, c.a1), self._mdd(node, c.a2))
                 self.seconds["rectangle"] += time.perf_counter() - t0
                 if rc is not None:
                     node.conflicts[node.conflicts.index(c)] = rc
                     del node.prio[c]
-                    node.prio[rc] = RECTANGLE_PRIORITY[rc[4]]
+                    node.prio[rc] = RECTANGLE_PRIORITY[rc.cardinality]
         best: dict[tuple[int, int], Conflict] = {}
+        key = self.rule
         for c in node.conflicts:
-            pair = (c[1], c[2]) if c[1] < c[2] else (c[2], c[1])
+            pair = c.pair
             other = best.get(pair)
-            if other is None or selection_key(c, node.prio[c]) < selection_key(other, node.prio[other]):
+            if other is None or key(c, node.prio[c]) < key(other, node.prio[other]):
                 best[pair] = c
         node.conflicts = list(best.values())
         node.prio = {c: node.prio[c] for c in node.conflicts}
@@ -482,9 +393,10 @@ class CBS:
         return self.env.travel_time(agent, target, table, blocked=blocked, upper=upper, budget=self.budget)
 
     def _choose(self, node: Node) -> Conflict:
+        key = self.rule
         if self.o.prioritize:
-            return min(node.conflicts, key=lambda c: selection_key(c, node.prio.get(c, NON_CARDINAL)))
-        return min(node.conflicts, key=lambda c: selection_key(c, NON_CARDINAL))
+            return min(node.conflicts, key=lambda c: key(c, node.prio.get(c, NON_CARDINAL)))
+        return min(node.conflicts, key=lambda c: key(c, NON_CARDINAL))
 
     # ------------------------------------------------------------------ heuristics
 
@@ -496,12 +408,12 @@ class CBS:
         t0 = time.perf_counter()
         try:
             if kind == "cg":
-                edges = {self._pair(c) for c in node.conflicts if node.prio.get(c) == CARDINAL}
+                edges = {c.pair for c in node.conflicts if node.prio.get(c) == CARDINAL}
                 h = vertex_cover(edges)
             else:
                 weights: dict[tuple[int, int], int] = {}
                 for c in node.conflicts:
-                    pair = self._pair(c)
+                    pair = c.pair
                     if pair in weights:
                         continue
                     w = node.pair_w.get(pair)
@@ -518,10 +430,6 @@ class CBS:
             self.root_h = h
         return h
 
-    @staticmethod
-    def _pair(c: Conflict) -> tuple[int, int]:
-        return (c[1], c[2]) if c[1] < c[2] else (c[2], c[1])
-
     def _pair_weight(self, node: Node, pair: tuple[int, int], cardinal: bool) -> int | None:
         """DG: 1 if dependent else 0. WDG: the two agents' extra cost when solved together."""
         a1, a2 = pair
@@ -531,8 +439,8 @@ class CBS:
             # other agents' positive constraints are left out of the two-agent problem: fewer
             # constraints give a lower (still admissible) weight and keep the memo hitting
             n1, n2 = len(cons1), len(cons2)
-            cons1 = [c for c in cons1 if c[0] != POSITIVE or c[1] in pair]
-            cons2 = [c for c in cons2 if c[0] != POSITIVE or c[1] in pair]
+            cons1 = [c for c in cons1 if c.kind != POSITIVE or c.agent in pair]
+            cons2 = [c for c in cons2 if c.kind != POSITIVE or c.agent in pair]
             relaxed = len(cons1) != n1 or len(cons2) != n2
         key = (self.o.heuristic, a1, a2, frozenset(cons1), frozenset(cons2))
         memo = self.memo.get(key)
@@ -563,10 +471,12 @@ class CBS:
                        target_reasoning=self.o.target_reasoning, corridor_reasoning=self.o.corridor_reasoning,
                        rectangle_reasoning=self.o.rectangle_reasoning,
                        conflict_avoidance=self.o.conflict_avoidance, mdd_replan=self.o.mdd_replan,
-                       disjoint_splitting=self.o.disjoint_splitting),
+                       disjoint_splitting=self.o.disjoint_splitting, selection=self.o.selection),
             budget=self.budget,
-            initial_paths=None if relaxed else [node.paths[a1], node.paths[a2]],
+            root=None if relaxed else RootPaths([node.paths[a1], node.paths[a2]],
+                                                [len(node.paths[a1]) - 1, len(node.paths[a2]) - 1], [1.0, 1.0]),
             node_limit=self.o.pair_node_limit,
+            incremental_cat=self.cat is None or self.cat.incremental,
         )
         out = sub.search()
         self.ll[0] += sub.ll[0]
@@ -583,33 +493,12 @@ class CBS:
 
     # ------------------------------------------------------------------ results
 
-    def _solution(self, node: Node) -> SearchOutcome:
-        return self._outcome("solved", node, None, node.g)
-
-    def _progress_report(self, lower: int) -> dict:
-        return {
-            "algo": "cbs",
-            "nodes_expanded": self.counts["high_level_expanded"],
-            "nodes_generated": self.counts["high_level_generated"],
-            "open": len(self.open),
-            "lower_bound": self._lower(lower),
-            "elapsed_s": round(time.perf_counter() - self.started, 3),
-        }
-
     def stats(self) -> dict[str, Any]:
         return {
-            **self.counts,
-            "low_level_expanded": self.ll[0],
+            **super().stats(),
             "root_sum_of_costs": self.root_g,
             "root_h": self.root_h,
             "heuristic": self.o.heuristic,
-            "conflicts_split": dict(self.split_kind),
             "split_priority": dict(self.split_class),
-            "seconds": {k: round(v, 4) for k, v in self.seconds.items()},
             "options": self.o.to_json(),
         }
-
-    def _outcome(self, status: str, node: Node | None, stopped_by: str | None, lower: int) -> SearchOutcome:
-        paths = list(node.paths) if node is not None else None
-        cost = node.g if node is not None else None
-        return SearchOutcome(status, paths, cost, lower, stopped_by, self.stats())

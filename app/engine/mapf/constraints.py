@@ -1,6 +1,6 @@
 """CBS constraints and the per-agent constraint table the low level reads.
 
-A constraint is a plain tuple ``(kind, agent, cell, cell2, t)``:
+A :class:`Constraint` is a named tuple ``(kind, agent, cell, cell2, t)``:
 
 ``VERTEX``   ``agent`` is not on ``cell`` at time ``t`` (Sharon et al., AIJ 2015).
 ``EDGE``     ``agent`` does not move ``cell`` → ``cell2`` arriving at ``t``.
@@ -25,13 +25,24 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 VERTEX, EDGE, LENGTH_LE, LENGTH_GT, RANGE, POSITIVE = 0, 1, 2, 3, 4, 5
 KIND_NAMES = {VERTEX: "vertex", EDGE: "edge", LENGTH_LE: "length<=", LENGTH_GT: "length>", RANGE: "range",
               POSITIVE: "positive"}
 EVERYONE = (LENGTH_LE, POSITIVE)  # kinds that restrict every agent, not only their own
-Constraint = tuple[int, int, int, int, int]
 NO_LIMIT = 1 << 40
+
+
+class Constraint(NamedTuple):
+    """One constraint (see the module doc); ``cell2`` is ``-1`` where a kind has no second cell,
+    and the first time of a ``RANGE``."""
+
+    kind: int
+    agent: int
+    cell: int
+    cell2: int
+    t: int
 
 
 @dataclass(slots=True)
@@ -72,16 +83,25 @@ class ConstraintTable:
         return self.allows(v, t)
 
 
-def build_table(size: int, agent: int, goal: int, constraints: Iterable[Constraint]) -> ConstraintTable:
+def build_table(size: int, agent: int, goal: int, constraints: Iterable[Constraint], *,
+                hold: int = 0, start: int = -1) -> ConstraintTable:
     """The table of ``agent`` (whose goal is ``goal``) from any mix of constraints.
 
     Constraints on other agents are ignored except ``LENGTH_LE``, which closes that
     agent's goal for everyone else, and ``POSITIVE``, which keeps everyone else off its
-    cells. O(number of constraints).
+    cells. ``hold > 0``: the agent is on ``start`` at every ``t ≤ hold`` (landmarks in
+    ``must``; its cost is unchanged: it still ends at its final arrival). O(number of
+    constraints + hold).
     """
     table = ConstraintTable(size)
     earliest = 0
     horizon = 0
+    if hold > 0:
+        for t in range(hold + 1):
+            table.must[t] = start
+        horizon = hold
+        if start != goal:
+            earliest = hold + 1
     for kind, a, v, u, t in constraints:
         if a == agent:
             if kind == VERTEX:
@@ -138,7 +158,7 @@ def build_table(size: int, agent: int, goal: int, constraints: Iterable[Constrai
 
 def applies_to(constraint: Constraint, agent: int) -> bool:
     """Whether ``constraint`` restricts ``agent`` (``LENGTH_LE`` and ``POSITIVE`` restrict everyone)."""
-    return constraint[1] == agent or constraint[0] in EVERYONE
+    return constraint.agent == agent or constraint.kind in EVERYONE
 
 
 def describe(constraint: Constraint, xy) -> str:

@@ -21,10 +21,8 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
-from .conflicts import EDGE_CONFLICT, VERTEX_CONFLICT, Conflict
+from .conflicts import CORRIDOR_CONFLICT, EDGE_CONFLICT, VERTEX_CONFLICT, Conflict
 from .constraints import NO_LIMIT, ConstraintTable
-
-CORRIDOR_CONFLICT = 3
 
 
 def _entering_time(path: Sequence[int], other: Sequence[int], t: int, degree: Callable[[int], int]) -> int:
@@ -74,15 +72,15 @@ def corridor_conflict(
     degree: Callable[[int], int],
     table_of: Callable[[int], ConstraintTable],
     travel_time: Callable[..., int],
-) -> tuple | None:
+) -> Conflict | None:
     """The corridor conflict behind a vertex or edge conflict, or None.
 
-    Returns ``(CORRIDOR_CONFLICT, a0, a1, e1, e0, t, t1, t2)``: branch one keeps ``a0`` off
-    ``e1`` during ``[0, t1]``, branch two keeps ``a1`` off ``e0`` during ``[0, t2]``; ``t`` is the
-    original conflict's time (for ordering). ``travel_time(agent, target, table,
+    Returns a ``CORRIDOR_CONFLICT`` with ``a1 = a0``, ``a2 = a1``, ``cell = e1``, ``cell2 = e0``:
+    branch one keeps ``a0`` off ``e1`` during ``[0, t1]``, branch two keeps ``a1`` off ``e0``
+    during ``[0, t2]``; ``t`` is the original conflict's time (for ordering). ``travel_time(agent, target, table,
     blocked=None, upper=NO_LIMIT)`` is the earliest arrival.
     """
-    kind, c1, c2, u, v, t = conflict[:6]
+    kind, c1, c2, u, v, t = conflict.kind, conflict.a1, conflict.a2, conflict.cell, conflict.cell2, conflict.t
     if kind == VERTEX_CONFLICT:
         if degree(u) != 2:
             return None
@@ -124,4 +122,4 @@ def corridor_conflict(
     t2 = min(t4b - 1, t3 + k)
     if not (_blocks(paths[a0], e1, t1) and _blocks(paths[a1], e0, t2)):
         return None
-    return (CORRIDOR_CONFLICT, a0, a1, e1, e0, t, t1, t2)
+    return Conflict(CORRIDOR_CONFLICT, a0, a1, e1, e0, t, t1=t1, t2=t2)

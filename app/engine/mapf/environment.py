@@ -1,8 +1,13 @@
 """The environment CBS and ECBS search in (after libMultiRobotPlanning's design).
 
 The high-level searches know nothing about grids: an :class:`Environment` supplies
-the agents' starts and goals as vertex ids, single-agent planning under a
+the agents' starts, goals and holds as vertex ids, single-agent planning under a
 constraint table, MDDs, the conflict-avoidance table and conflict detection.
+
+*Holds.* ``holds[a] = h`` keeps agent ``a`` on its start for ``t = 0..h`` (a robot still
+working at a task): every table of ``a`` carries it (:func:`~.constraints.build_table`),
+so a constraint that would move ``a`` within its hold leaves that branch without a
+path, and conflicts with a held agent are resolved by constraining the others.
 :class:`GraphEnvironment` implements it for any graph given as successor lists
 with a perfect (exact-distance) heuristic per goal; :class:`GridEnvironment` builds
 one from a :class:`~.grid.Grid` (cell id ``y * width + x``, BFS distances by scipy).
@@ -19,16 +24,8 @@ import numpy as np
 from . import conflicts as _conflicts
 from .constraints import EVERYONE, NO_LIMIT, Constraint, ConstraintTable, build_table
 from .grid import Grid
-from .lowlevel import (
-    Budget,
-    CatBase,
-    ConflictAvoidance,
-    build_cat,
-    earliest_arrival,
-    focal_search,
-    landmark_reach,
-    space_time_astar,
-)
+from .avoidance import AvoidanceTable, ConflictAvoidance
+from .lowlevel import Budget, earliest_arrival, landmark_reach, space_time_search
 from .mdd import Mdd, build_mdd, dependent, replan_in_mdd
 from .rectangle import rectangle_conflict
 
@@ -42,6 +39,7 @@ class Environment(ABC):
     size: int
     starts: list[int]
     goals: list[int]
+    holds: list[int]
 
     @abstractmethod
     def distance(self, agent: int, vertex: int) -> int:
@@ -51,13 +49,15 @@ class Environment(ABC):
     def table(self, agent: int, constraints: Iterable[Constraint]) -> ConstraintTable:
         """The constraint table of ``agent`` from the constraints on the way to a node."""
 
-    @abstractmethod
-    def cat(self, occ: np.ndarray, agent: int, rows: Sequence[int] | None = None) -> ConflictAvoidance:
-        """The conflict-avoidance table of ``agent`` against ``rows`` of ``occ`` (default: every other row)."""
+    def avoidance(self, *, incremental: bool = True) -> AvoidanceTable:
+        """An empty conflict-avoidance table for these agents (:mod:`.avoidance`)."""
+        return AvoidanceTable(self.size, self.goals, incremental=incremental)
 
-    def cat_base(self, occ: np.ndarray) -> CatBase:
-        """Occupancy counts of every row of ``occ``, from which :meth:`CatBase.for_agent` cuts a CAT."""
-        return CatBase(occ, self.size, self.goals)
+    @abstractmethod
+    def search(self, agent: int, table: ConstraintTable, cat: ConflictAvoidance | None, w: float | None = None, *,
+               budget: Budget | None = None, counter: list[int] | None = None) -> tuple[tuple[int, ...], int, int] | None:
+        """``agent``'s path under ``table``, its CAT conflicts and a lower bound on its cost:
+        optimal (A*) when ``w`` is None, else within ``w`` of optimal (focal search)."""
 
     @abstractmethod
     def plan(self, agent: int, table: ConstraintTable, cat: ConflictAvoidance | None, *,
@@ -111,11 +111,12 @@ class GraphEnvironment(Environment):
     """
 
     def __init__(self, neighbors: Sequence[Sequence[int]], starts: Sequence[int], goals: Sequence[int],
-                 distances: Sequence[Sequence[int]] | np.ndarray):
+                 distances: Sequence[Sequence[int]] | np.ndarray, holds: Sequence[int] | None = None):
         self.size = len(neighbors)
         self.num_agents = len(starts)
         self.starts = [int(s) for s in starts]
         self.goals = [int(g) for g in goals]
+        self.holds = [int(x) for x in holds] if holds is not None else [0] * self.num_agents
         self.succ: list[tuple[int, ...]] = [tuple(nb) + (v,) for v, nb in enumerate(neighbors)]
         compact = self.size * max(self.num_agents, 1) > 4_000_000
         self.h: list[Sequence[int]] = []
@@ -165,21 +166,22 @@ class GraphEnvironment(Environment):
         return earliest_arrival(self.succ, h_to, start, target, table, blocked=blocked, upper=upper, budget=budget)
 
     def table(self, agent: int, constraints: Iterable[Constraint]) -> ConstraintTable:
-        return build_table(self.size, agent, self.goals[agent], constraints)
+        return build_table(self.size, agent, self.goals[agent], constraints,
+                           hold=self.holds[agent], start=self.starts[agent])
 
-    def cat(self, occ: np.ndarray, agent: int, rows: Sequence[int] | None = None) -> ConflictAvoidance:
-        if rows is None:
-            rows = [k for k in range(occ.shape[0]) if k != agent]
-        return build_cat(occ[list(rows)], self.goals[agent], self.size, [self.goals[k] for k in rows])
+    def search(self, agent: int, table: ConstraintTable, cat: ConflictAvoidance | None, w: float | None = None, *,
+               budget: Budget | None = None, counter: list[int] | None = None) -> tuple[tuple[int, ...], int, int] | None:
+        """:func:`~.lowlevel.space_time_search` for ``agent``: ``(path, conflicts, lower bound)``; A* when ``w`` is None."""
+        landmarks = landmark_reach(table.must, self.distances_to) if table.must else None
+        return space_time_search(self.succ, self.h[agent], self.starts[agent], self.goals[agent], table, cat, w,
+                                 budget=budget, counter=counter, landmarks=landmarks)
 
     def plan(self, agent, table, cat, *, budget=None, counter=None):
-        landmarks = landmark_reach(table.must, self.distances_to) if table.must else None
-        return space_time_astar(self.succ, self.h[agent], self.starts[agent], self.goals[agent], table, cat,
-                                budget=budget, counter=counter, landmarks=landmarks)
+        out = self.search(agent, table, cat, None, budget=budget, counter=counter)
+        return None if out is None else out[:2]
 
     def plan_focal(self, agent, table, cat, w, *, budget=None, counter=None):
-        return focal_search(self.succ, self.h[agent], self.starts[agent], self.goals[agent], table, cat, w,
-                            budget=budget, counter=counter)
+        return self.search(agent, table, cat, float(w), budget=budget, counter=counter)
 
     def mdd(self, agent: int, table: ConstraintTable, cost: int) -> Mdd:
         return build_mdd(self.succ, self.h[agent], self.starts[agent], self.goals[agent], table, cost)
@@ -194,12 +196,26 @@ class GraphEnvironment(Environment):
 class GridEnvironment(GraphEnvironment):
     """Agents on a 4-connected :class:`~.grid.Grid`; starts and goals as ``(x, y)``."""
 
-    def __init__(self, grid: Grid, starts: Sequence[Sequence[int]], goals: Sequence[Sequence[int]]):
+    def __init__(self, grid: Grid, starts: Sequence[Sequence[int]], goals: Sequence[Sequence[int]],
+                 holds: Sequence[int] | None = None):
         self.grid = grid
         start_ids = [grid.cell_id(c) for c in starts]
         goal_ids = [grid.cell_id(c) for c in goals]
-        distances = grid.distances_from(goal_ids) if goal_ids else np.zeros((0, grid.size), dtype=np.int32)
-        super().__init__(grid.neighbors, start_ids, goal_ids, distances)
+        super().__init__(grid.neighbors, start_ids, goal_ids, grid.distances_to_many(goal_ids), holds)
+
+    def distances_to(self, target: int, blocked: tuple[int, int] | None = None) -> list[int]:
+        """As :meth:`GraphEnvironment.distances_to`; without a blocked edge, from the grid's memo."""
+        if blocked is not None:
+            return super().distances_to(target, blocked)
+        key = (target, None)
+        table = self._to.get(key)
+        if table is None:
+            row = self.grid.distances_to(target)
+            table = np.where(row < 0, UNREACHABLE_H, row).tolist()
+            if len(self._to) > 4096:
+                self._to.clear()
+            self._to[key] = table
+        return table
 
     def rectangle(self, paths, a1, a2, cell, t, m1, m2):
         return rectangle_conflict(self.grid.width, paths, a1, a2, cell, t, m1, m2)
@@ -225,13 +241,14 @@ class SubEnvironment(Environment):
         self.size = parent.size
         self.starts = [parent.starts[a] for a in self.agents]
         self.goals = [parent.goals[a] for a in self.agents]
+        self.holds = [parent.holds[a] for a in self.agents]
         local = {a: i for i, a in enumerate(self.agents)}
         self.base: list[Constraint] = []
-        for kind, a, v, u, t in base:
-            if a in local:
-                self.base.append((kind, local[a], v, u, t))
-            elif kind in EVERYONE:
-                self.base.append((kind, -1, v, u, t))
+        for c in base:
+            if c.agent in local:
+                self.base.append(c._replace(agent=local[c.agent]))
+            elif c.kind in EVERYONE:
+                self.base.append(c._replace(agent=-1))
 
     def distance(self, agent: int, vertex: int) -> int:
         return self.parent.distance(self.agents[agent], vertex)
@@ -243,12 +260,11 @@ class SubEnvironment(Environment):
         return self.parent.travel_time(self.agents[agent], target, table, blocked=blocked, upper=upper, budget=budget)
 
     def table(self, agent: int, constraints: Iterable[Constraint]) -> ConstraintTable:
-        return build_table(self.size, agent, self.goals[agent], [*self.base, *constraints])
+        return build_table(self.size, agent, self.goals[agent], [*self.base, *constraints],
+                           hold=self.holds[agent], start=self.starts[agent])
 
-    def cat(self, occ: np.ndarray, agent: int, rows: Sequence[int] | None = None) -> ConflictAvoidance:
-        if rows is None:
-            rows = [k for k in range(occ.shape[0]) if k != agent]
-        return build_cat(occ[list(rows)], self.goals[agent], self.size, [self.goals[k] for k in rows])
+    def search(self, agent, table, cat, w=None, *, budget=None, counter=None):
+        return self.parent.search(self.agents[agent], table, cat, w, budget=budget, counter=counter)
 
     def plan(self, agent, table, cat, *, budget=None, counter=None):
         return self.parent.plan(self.agents[agent], table, cat, budget=budget, counter=counter)

@@ -21,29 +21,33 @@ closed entry per cell: the search is finite, and an impossible constraint set is
 reported (``None``) instead of looping.
 
 *Tie-breaking* (:func:`space_time_astar`): lower ``f``, then fewer conflicts with
-the other agents' current paths (the conflict-avoidance table, CAT), then larger
-``g`` (deeper first), then the state id: deterministic. Finishing on the goal while
-another agent will later pass over it counts those future conflicts too.
+the other agents' current paths (the conflict-avoidance table, CAT, :mod:`.avoidance`),
+then larger ``g`` (deeper first), then the state id: deterministic. Finishing on the
+goal while another agent will later pass over it counts those future conflicts too.
 
 :func:`focal_search` is the ECBS low level (Barer et al., SoCS 2014): among open
 states with ``f ≤ w · f_min`` it expands the one with fewest conflicts; it returns
 the path and ``f_min``, a lower bound on the agent's optimal cost.
+
+*One routine.* Both are :func:`space_time_search`: A* is the focal search whose
+focal list holds exactly the states of the least ``f`` (``w = 1``), so one expansion
+loop serves both; only the focal bookkeeping (live entries per ``f``, to know
+``f_min``) is skipped for A*. Closed states are marked with the time they were
+expanded at: a time-collapsed state reached again earlier is expanded again (focal
+search needs it for its bound; A*'s order never produces it).
 """
 
 from __future__ import annotations
 
 import time
 from bisect import bisect_right
-from collections import defaultdict
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from heapq import heapify, heappop, heappush
 
-import numpy as np
-
+from .avoidance import ConflictAvoidance
 from .constraints import NO_LIMIT, ConstraintTable
 
-DENSE_CAT_LIMIT = 2_000_000  # time steps × cells up to which the CAT is a flat byte table
 CONFLICT_BITS = 20
 CONFLICT_CAP = (1 << CONFLICT_BITS) - 1
 CHECK_EVERY = 1024
@@ -72,111 +76,6 @@ class Budget:
             raise SearchStopped("cancel")
 
 
-@dataclass(slots=True)
-class ConflictAvoidance:
-    """The other agents' current paths, for tie-breaking (counts, not constraints).
-
-    ``occ[t * size + v]``: how many other agents are on ``v`` at ``t`` (``t < horizon``,
-    capped at 255): a flat ``bytes`` table, or on large maps (more than
-    ``DENSE_CAT_LIMIT`` time-cells) a ``defaultdict(int)`` of the occupied ones. ``final[v]``: 1 where another agent stays for ever (``t ≥ horizon``).
-    ``moves``: keys ``(t * size + v) * size + u`` such that moving ``v`` → ``u`` from ``t`` to
-    ``t + 1`` swaps with another agent. ``goal_times``: sorted times at which another
-    agent is on this agent's goal.
-    """
-
-    horizon: int
-    occ: bytes | defaultdict
-    final: bytes
-    moves: set[int] = field(default_factory=set)
-    goal_times: list[int] = field(default_factory=list)
-    own_moves: frozenset[int] = frozenset()
-
-
-class CatBase:
-    """Every agent's occupancy counts and moves for one node, from which each agent's
-    CAT is cut by removing its own row: built once per expanded node (O(n·T) numpy),
-    then O(T + size) per agent instead of O(n·T).
-    """
-
-    def __init__(self, occ: np.ndarray, size: int, goals: Sequence[int], *, edges: bool = True):
-        self.size = size
-        self.occ = occ
-        n, horizon = occ.shape
-        self.horizon = horizon
-        self.offsets = np.arange(horizon, dtype=np.int64) * size
-        keys = (occ + self.offsets[None, :]).ravel()
-        self.dense = horizon * size <= DENSE_CAT_LIMIT
-        if self.dense:
-            self.counts = np.minimum(np.bincount(keys, minlength=horizon * size), 255).astype(np.uint8)
-        else:
-            values, counts = np.unique(keys, return_counts=True)
-            self.sparse = dict(zip(values.tolist(), counts.tolist()))
-        final = np.zeros(size, dtype=np.uint8)
-        final[np.asarray(goals, dtype=np.int64)] = 1
-        self.final = final
-        self.moves: set[int] = set()
-        if edges and horizon > 1:
-            a, b = occ[:, :-1].astype(np.int64), occ[:, 1:].astype(np.int64)
-            moving = a != b
-            if moving.any():
-                ts = np.nonzero(moving)[1]
-                self.moves = set(((ts * size + b[moving]) * size + a[moving]).tolist())
-
-    def for_agent(self, agent: int, goal: int) -> ConflictAvoidance:
-        own = self.occ[agent]
-        if self.dense:
-            counts = self.counts.copy()
-            counts[self.offsets + own] -= 1
-            table: bytes | defaultdict = counts.tobytes()
-        else:
-            table = defaultdict(int, self.sparse)
-            for key in (self.offsets + own).tolist():
-                table[key] -= 1
-        final = self.final.copy()
-        final[goal] = 0
-        rows, ts = np.nonzero(self.occ == goal)
-        goal_times = sorted(ts[rows != agent].tolist())
-        own_moves: frozenset[int] = frozenset()
-        if self.moves and self.horizon > 1:
-            a, b = own[:-1].astype(np.int64), own[1:].astype(np.int64)
-            moving = a != b
-            if moving.any():
-                ts = np.nonzero(moving)[0]
-                own_moves = frozenset(((ts * self.size + b[moving]) * self.size + a[moving]).tolist())
-        return ConflictAvoidance(self.horizon, table, final.tobytes(), self.moves, goal_times, own_moves)
-
-
-def _count_table(keys: np.ndarray, length: int) -> bytes | defaultdict:
-    """How often each key occurs: a byte table (capped at 255), or a sparse dict when ``length`` is large."""
-    if length <= DENSE_CAT_LIMIT:
-        return np.minimum(np.bincount(keys, minlength=length), 255).astype(np.uint8).tobytes()
-    values, counts = np.unique(keys, return_counts=True)
-    return defaultdict(int, zip(values.tolist(), counts.tolist()))
-
-
-def build_cat(others: np.ndarray, goal: int, size: int, other_goals: Sequence[int], *, edges: bool = True) -> ConflictAvoidance:
-    """The CAT of an agent with goal ``goal`` from the other agents' padded rows ``others[k, t]``.
-
-    ``other_goals[k]`` is the goal of row ``k``. O(k·T) numpy work.
-    """
-    k, horizon = others.shape
-    offsets = (np.arange(horizon, dtype=np.int64) * size)[None, :]
-    occ_bytes = _count_table((others + offsets).ravel(), horizon * size)
-    final = np.zeros(size, dtype=np.uint8)
-    if len(other_goals):
-        final[np.asarray(other_goals, dtype=np.int64)] = 1
-    moves: set[int] = set()
-    if edges and horizon > 1 and k:
-        a, b = others[:, :-1].astype(np.int64), others[:, 1:].astype(np.int64)
-        moving = a != b
-        if moving.any():
-            ts = np.nonzero(moving)[1]
-            keys = (ts * size + b[moving]) * size + a[moving]
-            moves = set(keys.tolist())
-    goal_times = sorted(np.nonzero(others == goal)[1].tolist()) if k else []
-    return ConflictAvoidance(horizon, occ_bytes, final.tobytes(), moves, goal_times)
-
-
 def _reconstruct(parent: dict[int, int], s: int, size: int) -> tuple[int, ...]:
     cells = []
     while s != -1:
@@ -186,27 +85,29 @@ def _reconstruct(parent: dict[int, int], s: int, size: int) -> tuple[int, ...]:
     return tuple(cells)
 
 
-def space_time_astar(
+def space_time_search(
     succ: Sequence[Sequence[int]],
     h: Sequence[int],
     start: int,
     goal: int,
     table: ConstraintTable,
     cat: ConflictAvoidance | None = None,
+    w: float | None = None,
     *,
     f_limit: int = NO_LIMIT,
     budget: Budget | None = None,
     counter: list[int] | None = None,
     landmarks: dict[int, tuple[int, Sequence[int]]] | None = None,
-) -> tuple[tuple[int, ...], int] | None:
-    """An optimal path (cell ids, one per time step until final arrival) and its CAT conflicts.
+) -> tuple[tuple[int, ...], int, int] | None:
+    """A path (cell ids, one per time step until final arrival), its CAT conflicts and a lower bound.
 
-    ``succ[v]``: the cells one step from ``v``, including ``v`` itself (waiting).
-    Returns ``None`` when no path satisfies ``table`` with cost ≤ ``f_limit``.
-    ``counter[0]`` is increased by the number of expansions. ``table.must`` (positive
-    constraints) is obeyed; ``landmarks[t] = (t_l, dist)`` (the next landmark at or after
-    ``t`` and exact distances to its cell, :func:`landmark_reach`) prunes states that
-    cannot reach it in time.
+    ``w is None``: A*, the path is optimal and the bound is its cost. ``w ≥ 1``: focal
+    search, cost ≤ ``w`` × optimal, the bound is ``f_min`` (see the module doc).
+    ``succ[v]``: the cells one step from ``v``, including ``v`` itself (waiting). Returns
+    ``None`` when no path satisfies ``table`` with cost ≤ ``f_limit``. ``counter[0]`` is
+    increased by the number of expansions. ``table.must`` (positive constraints, holds)
+    is obeyed; ``landmarks[t] = (t_l, dist)`` (the next landmark at or after ``t`` and exact
+    distances to its cell, :func:`landmark_reach`) prunes states that cannot reach it in time.
     """
     size = len(succ)
     vertex, edge, forbid = table.vertex, table.edge, table.forbid_from
@@ -223,6 +124,7 @@ def space_time_astar(
         occ, chor, final, moves, gtimes = b"", 0, b"", set(), []
         own_moves = frozenset()
     use_cat = cat is not None
+    focal = w is not None
     tm = max(ctime, chor) + 1
     span = (tm + 1) * size
     wait_goal = span  # offset of "on the goal by waiting" states
@@ -230,54 +132,91 @@ def space_time_astar(
     tmax = tm + 2 * size + 4
     SB = (3 * span).bit_length()
     TB = tmax.bit_length()
-    SHT, SHC = SB, SB + TB
-    smask, tmask = (1 << SB) - 1, (1 << TB) - 1
+    FB = (tmax + 2 * size + 8).bit_length() if focal else 0
+    SHT, SHF = SB, SB + TB
+    SHC = SHF + FB
+    smask, tmask, fmask = (1 << SB) - 1, (1 << TB) - 1, (1 << FB) - 1
     f0 = h[start]
     if f0 < earliest:
         f0 = earliest
     if f0 > latest or earliest > latest:
         return None
-    # OPEN by f buckets: a heap for the current f (keys: conflicts, then larger t, then
-    # state), plain lists for larger f until they become current.
-    f_cur = f0
-    heap = [(tmax << SHT) | start]
+    # OPEN: `heap` holds the entries with f ≤ bound (keys: conflicts, [f,] larger t, state),
+    # `later[f]` the others. A*: bound = the current f. Focal: bound = w · f_min, and
+    # fcount[f] counts the live entries per f (f_min is its least key).
+    bound = int(w * f0 + 1e-9) if focal else f0
+    heap = [((f0 << SHF) if focal else 0) | (tmax << SHT) | start]
     later: dict[int, list[int]] = {}
+    fcount: dict[int, int] = {f0: 1}
+    f_min = f0
     parent = {start: -1}
-    # best[s]: (t << CONFLICT_BITS | conflicts) of the best entry pushed for s; -1 once closed
+    # best[s]: (t << CONFLICT_BITS | conflicts) of the best entry pushed for s; ~t once expanded at t
     best = {start: 0}
     get = best.get
     expansions = 0
     try:
         while True:
-            if not heap:
+            if focal:
+                # f_min is refreshed only here, after the last expansion's successors are
+                # counted: a popped state's children may share its f.
+                if f_min not in fcount and fcount:
+                    f_min = min(fcount)
+                    new_bound = int(w * f_min + 1e-9)
+                    if new_bound > bound:
+                        for fv in [fv for fv in later if fv <= new_bound]:
+                            for entry in later.pop(fv):
+                                heappush(heap, entry)
+                        bound = new_bound
+                if not heap:
+                    return None
+            elif not heap:
                 if not later:
                     return None
-                f_cur = min(later)
-                if f_cur > latest:
+                bound = min(later)
+                if bound > latest:
                     return None
-                heap = later.pop(f_cur)
+                heap = later.pop(bound)
                 heapify(heap)
             key = heappop(heap)
             s = key & smask
-            if best[s] < 0:
-                continue
-            best[s] = -1
             t = tmax - ((key >> SHT) & tmask)
             c = key >> SHC
+            if focal:
+                fk = (key >> SHF) & fmask
+                left = fcount[fk] - 1
+                if left:
+                    fcount[fk] = left
+                else:
+                    del fcount[fk]
+            old = best[s]
+            if old < 0:
+                if ~old <= t:
+                    continue  # expanded already, at this time or earlier
+            elif old != ((t << CONFLICT_BITS) | (c if c < CONFLICT_CAP else CONFLICT_CAP)):
+                continue  # superseded by a better entry
+            best[s] = ~t
             if s >= terminal:
-                return _reconstruct(parent, s - terminal, size), c
+                return _reconstruct(parent, s - terminal, size), c, _bound(focal, t, fcount)
             expansions += 1
             if budget is not None and not expansions & (CHECK_EVERY - 1):
                 budget.check()
             v = s % size
-            if v == goal and s < wait_goal and t >= earliest and t <= latest:
+            if v == goal and s < wait_goal and earliest <= t <= latest:
                 extra = len(gtimes) - bisect_right(gtimes, t) if gtimes else 0
                 if extra == 0:
-                    return _reconstruct(parent, s, size), c
+                    return _reconstruct(parent, s, size), c, _bound(focal, t, fcount)
                 ts = s + terminal
+                nc = c + extra
                 parent[ts] = s
-                best[ts] = 0
-                heappush(heap, ((c + extra) << SHC) | ((tmax - t) << SHT) | ts)
+                best[ts] = (t << CONFLICT_BITS) | (nc if nc < CONFLICT_CAP else CONFLICT_CAP)
+                entry = (nc << SHC) | ((tmax - t) << SHT) | ts
+                if focal:
+                    entry |= t << SHF
+                    fcount[t] = fcount.get(t, 0) + 1
+                if t <= bound:
+                    heappush(heap, entry)
+                else:
+                    later.setdefault(t, []).append(entry)
             nt = t + 1
             if nt > latest:
                 continue
@@ -316,7 +255,7 @@ def space_time_astar(
                     if t0 is not None and nt >= t0:
                         continue
                 old = get(ns)
-                if old is not None and old < 0:
+                if old is not None and old < 0 and ~old <= nt:
                     continue
                 if use_cat:
                     if counted:
@@ -327,13 +266,16 @@ def space_time_astar(
                         nc = c + final[u]
                 else:
                     nc = 0
-                rank = (nt << CONFLICT_BITS) | nc
-                if old is not None and old <= rank:
+                rank = (nt << CONFLICT_BITS) | (nc if nc < CONFLICT_CAP else CONFLICT_CAP)
+                if old is not None and 0 <= old <= rank:
                     continue
                 best[ns] = rank
                 parent[ns] = s
                 entry = (nc << SHC) | tkey | ns
-                if f == f_cur:
+                if focal:
+                    entry |= f << SHF
+                    fcount[f] = fcount.get(f, 0) + 1
+                if f <= bound:
                     heappush(heap, entry)
                 else:
                     bucket = later.get(f)
@@ -344,6 +286,55 @@ def space_time_astar(
     finally:
         if counter is not None:
             counter[0] += expansions
+
+
+def _bound(focal: bool, t: int, fcount: dict[int, int]) -> int:
+    """The lower bound returned with a path of cost ``t``: ``t`` for A*, else ``min(t, f_min)``."""
+    return min(t, min(fcount, default=t)) if focal else t
+
+
+def space_time_astar(
+    succ: Sequence[Sequence[int]],
+    h: Sequence[int],
+    start: int,
+    goal: int,
+    table: ConstraintTable,
+    cat: ConflictAvoidance | None = None,
+    *,
+    f_limit: int = NO_LIMIT,
+    budget: Budget | None = None,
+    counter: list[int] | None = None,
+    landmarks: dict[int, tuple[int, Sequence[int]]] | None = None,
+) -> tuple[tuple[int, ...], int] | None:
+    """An optimal path and its CAT conflicts (:func:`space_time_search` with A*), or ``None``."""
+    out = space_time_search(succ, h, start, goal, table, cat, None, f_limit=f_limit, budget=budget, counter=counter,
+                            landmarks=landmarks)
+    return None if out is None else (out[0], out[1])
+
+
+def focal_search(
+    succ: Sequence[Sequence[int]],
+    h: Sequence[int],
+    start: int,
+    goal: int,
+    table: ConstraintTable,
+    cat: ConflictAvoidance | None,
+    w: float,
+    *,
+    budget: Budget | None = None,
+    counter: list[int] | None = None,
+    landmarks: dict[int, tuple[int, Sequence[int]]] | None = None,
+) -> tuple[tuple[int, ...], int, int] | None:
+    """A path of cost ≤ ``w`` × optimal, with few conflicts: ``(path, conflicts, f_min)``.
+
+    Focal search (Pearl & Kim 1982, as the ECBS low level): OPEN is every generated,
+    unexpanded state; FOCAL holds those with ``f ≤ w · f_min`` and is ordered by
+    conflicts, then ``f``, then larger ``g``. ``f_min`` (the least ``f`` in OPEN when the
+    path is returned) is a lower bound on the agent's cost under ``table``. Same
+    semantics, heuristic and time collapse as :func:`space_time_astar`.
+    """
+    return space_time_search(succ, h, start, goal, table, cat, float(w), budget=budget, counter=counter,
+                             landmarks=landmarks)
 
 
 def landmark_reach(must: dict[int, int], distances_to: Callable[[int], Sequence[int]]) -> dict[int, tuple[int, Sequence[int]]]:
@@ -433,168 +424,3 @@ def earliest_arrival(
             best[key] = nt
             heappush(heap, (f, nt, u))
     return NO_LIMIT
-
-
-def focal_search(
-    succ: Sequence[Sequence[int]],
-    h: Sequence[int],
-    start: int,
-    goal: int,
-    table: ConstraintTable,
-    cat: ConflictAvoidance | None,
-    w: float,
-    *,
-    budget: Budget | None = None,
-    counter: list[int] | None = None,
-) -> tuple[tuple[int, ...], int, int] | None:
-    """A path of cost ≤ ``w`` × optimal, with few conflicts: ``(path, conflicts, f_min)``.
-
-    Focal search (Pearl & Kim 1982, as the ECBS low level): OPEN is every generated,
-    unexpanded state; FOCAL holds those with ``f ≤ w · f_min`` and is ordered by
-    conflicts, then ``f``, then larger ``g``. ``f_min`` (the least ``f`` in OPEN when the
-    path is returned) is a lower bound on the agent's cost under ``table``. Same
-    semantics, heuristic and time collapse as :func:`space_time_astar`.
-    """
-    size = len(succ)
-    vertex, edge, forbid = table.vertex, table.edge, table.forbid_from
-    earliest = table.earliest_finish
-    latest = table.latest_finish
-    ctime = table.horizon
-    if cat is not None:
-        occ, chor, final, moves, gtimes = cat.occ, cat.horizon, cat.final, cat.moves, cat.goal_times
-        own_moves = cat.own_moves
-    else:
-        occ, chor, final, moves, gtimes = b"", 0, b"", set(), []
-        own_moves = frozenset()
-    use_cat = cat is not None
-    tm = max(ctime, chor) + 1
-    span = (tm + 1) * size
-    wait_goal = span
-    terminal = 2 * span
-    tmax = tm + 2 * size + 4
-    SB = (3 * span).bit_length()
-    TB = tmax.bit_length()
-    FB = (tmax + 2 * size + 8).bit_length()
-    SHT, SHF, SHC = SB, SB + TB, SB + TB + FB
-    smask, tmask, fmask = (1 << SB) - 1, (1 << TB) - 1, (1 << FB) - 1
-    f0 = h[start]
-    if f0 < earliest:
-        f0 = earliest
-    if f0 > latest or earliest > latest:
-        return None
-    # OPEN is tracked as a count of live entries per f value; FOCAL is a heap keyed
-    # (conflicts, f, -g, state); entries with f above the focal bound wait per f value.
-    fcount: dict[int, int] = {f0: 1}
-    waiting: dict[int, list[int]] = {}
-    f_min = f0
-    bound = int(w * f_min + 1e-9)
-    focal = [(f0 << SHF) | (tmax << SHT) | start]
-    parent = {start: -1}
-    best = {start: 0}
-    closed: dict[int, int] = {}
-    expansions = 0
-
-    try:
-        while True:
-            # f_min is refreshed only here, after the last expansion's successors are
-            # counted: a popped state's children may share its f.
-            if f_min not in fcount and fcount:
-                f_min = min(fcount)
-                new_bound = int(w * f_min + 1e-9)
-                if new_bound > bound:
-                    for fv in [fv for fv in waiting if fv <= new_bound]:
-                        for entry in waiting.pop(fv):
-                            heappush(focal, entry)
-                    bound = new_bound
-            if not focal:
-                return None
-            key = heappop(focal)
-            s = key & smask
-            t = tmax - ((key >> SHT) & tmask)
-            fk = (key >> SHF) & fmask
-            c = key >> SHC
-            left = fcount[fk] - 1
-            if left:
-                fcount[fk] = left
-            else:
-                del fcount[fk]
-            old_t = closed.get(s)
-            if old_t is not None and old_t <= t:
-                continue
-            if s < terminal and best.get(s, -1) != ((t << CONFLICT_BITS) | min(c, CONFLICT_CAP)):
-                continue  # superseded entry
-            closed[s] = t
-            if s >= terminal:
-                return _reconstruct(parent, s - terminal, size), c, min(t, min(fcount, default=t))
-            expansions += 1
-            if budget is not None and not expansions & (CHECK_EVERY - 1):
-                budget.check()
-            v = s % size
-            if v == goal and s < wait_goal and earliest <= t <= latest:
-                extra = len(gtimes) - bisect_right(gtimes, t) if gtimes else 0
-                if extra == 0:
-                    return _reconstruct(parent, s, size), c, min(t, min(fcount, default=t))
-                ts = s + terminal
-                parent[ts] = s
-                entry = ((c + extra) << SHC) | (t << SHF) | ((tmax - t) << SHT) | ts
-                fcount[t] = fcount.get(t, 0) + 1
-                if t <= bound:
-                    heappush(focal, entry)
-                else:
-                    waiting.setdefault(t, []).append(entry)
-            nt = t + 1
-            if nt > latest:
-                continue
-            base = (nt if nt < tm else tm) * size
-            constrained = nt <= ctime
-            nbase = nt * size
-            counted = nt < chor
-            for u in succ[v]:
-                if u == v and v == goal:
-                    f = nt + 2
-                    ns = base + u + wait_goal
-                else:
-                    f = nt + h[u]
-                    ns = base + u
-                if f < earliest:
-                    f = earliest
-                if f > latest:
-                    continue
-                if constrained:
-                    if nbase + u in vertex:
-                        continue
-                    if edge and u != v and (nbase + v) * size + u in edge:
-                        continue
-                if forbid:
-                    t0 = forbid.get(u)
-                    if t0 is not None and nt >= t0:
-                        continue
-                ct = closed.get(ns)
-                if ct is not None and ct <= nt:
-                    continue
-                if use_cat:
-                    if counted:
-                        nc = c + occ[nbase + u]
-                        if u != v and moves:
-                            mk = (t * size + v) * size + u
-                            if mk in moves and mk not in own_moves:
-                                nc += 1
-                    else:
-                        nc = c + final[u]
-                else:
-                    nc = 0
-                rank = (nt << CONFLICT_BITS) | min(nc, CONFLICT_CAP)
-                old = best.get(ns)
-                if old is not None and old <= rank:
-                    continue
-                best[ns] = rank
-                parent[ns] = s
-                entry = (nc << SHC) | (f << SHF) | ((tmax - nt) << SHT) | ns
-                fcount[f] = fcount.get(f, 0) + 1
-                if f <= bound:
-                    heappush(focal, entry)
-                else:
-                    waiting.setdefault(f, []).append(entry)
-    finally:
-        if counter is not None:
-            counter[0] += expansions

@@ -22,11 +22,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from .conflicts import RECTANGLE_CONFLICT, Barrier, Conflict
 from .mdd import Mdd
 
-RECTANGLE_CONFLICT = 4
 Coord = tuple[int, int]
-VertexList = tuple[tuple[int, int], ...]  # (cell, t)
+VertexList = Barrier  # (cell, t)
 
 
 def _manhattan(a: Coord, b: Coord) -> int:
@@ -122,12 +122,11 @@ def rectangle_conflict(
     t: int,
     m1: Mdd,
     m2: Mdd,
-) -> tuple | None:
+) -> Conflict | None:
     """The best rectangle conflict behind the vertex conflict of ``a1``, ``a2`` on ``cell`` at ``t``.
 
-    Returns ``(RECTANGLE_CONFLICT, a1, a2, cell, type, t, barrier1, barrier2)`` with
-    ``type`` 2/1/0 (cardinal/semi/non) and each barrier a tuple of ``(cell, t)`` vertex
-    constraints on that agent, or None.
+    Returns a ``RECTANGLE_CONFLICT`` with ``cardinality`` 2/1/0 (cardinal/semi/non) and
+    each barrier a tuple of ``(cell, t)`` vertex constraints on that agent, or None.
     """
     p1, p2 = paths[a1], paths[a2]
     if t >= len(p1) - 1 or t >= len(p2) - 1:
@@ -146,7 +145,7 @@ def rectangle_conflict(
                 if m.single_at(k) == p[k] and _manhattan(coord(p[k]), loc) == k - t]
 
     s1s, g1s, s2s, g2s = starts(p1, m1), goals(p1, m1), starts(p2, m2), goals(p2, m2)
-    best: tuple | None = None
+    best: Conflict | None = None
     best_type, best_area = -1, 0
     for t1s in s1s:
         s1 = coord(p1[t1s])
@@ -170,7 +169,8 @@ def rectangle_conflict(
                     b1, b2 = _barriers(s1, s2, rs, rg, rg_t, m1, m2, width)
                     if b1 and b2 and _blocks(p1, b1) and _blocks(p2, b2):
                         best_type, best_area = kind, area
-                        best = (RECTANGLE_CONFLICT, a1, a2, cell, kind, t, b1, b2)
+                        best = Conflict(RECTANGLE_CONFLICT, a1, a2, cell, t=t, cardinality=kind, barrier1=b1,
+                                        barrier2=b2)
                         if kind == 2:
                             return best
     return best

@@ -19,7 +19,8 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from .cbs import CBS, CbsOptions, SearchOutcome
+from .cbs import CBS, CbsOptions
+from .highlevel import SearchOutcome
 from .ecbs import ECBS
 from .environment import UNREACHABLE_H, GridEnvironment
 from .grid import Grid

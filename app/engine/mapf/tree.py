@@ -5,7 +5,7 @@ an agent's constraints are gathered by walking to the root (persistent, no copie
 Paths are immutable tuples shared between parent and child; a child re-plans only
 the agents its constraint touches and copies the rest by reference.
 
-Branching on a conflict ``(kind, a1, a2, u, v, t)`` (:func:`branches`):
+Branching on a :class:`~.conflicts.Conflict` with cells ``u = cell``, ``v = cell2`` (:func:`branches`):
 
 - vertex: ``a1`` not on ``u`` at ``t`` | ``a2`` not on ``u`` at ``t`` (Sharon et al., AIJ 2015);
 - edge: ``a1`` not ``u → v`` at ``t`` | ``a2`` not ``v → u`` at ``t``;
@@ -26,14 +26,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .conflicts import EDGE_CONFLICT, TARGET_CONFLICT, VERTEX_CONFLICT, Conflict
+from .conflicts import CORRIDOR_CONFLICT, EDGE_CONFLICT, RECTANGLE_CONFLICT, TARGET_CONFLICT, VERTEX_CONFLICT, Conflict
 from .constraints import EDGE, EVERYONE, LENGTH_GT, LENGTH_LE, POSITIVE, RANGE, VERTEX, Constraint
-from .corridor import CORRIDOR_CONFLICT
 from .mdd import Mdd
-from .rectangle import RECTANGLE_CONFLICT
 
 CARDINAL, SEMI_CARDINAL, NON_CARDINAL = 0, 1, 2
-TYPE_RANK = {TARGET_CONFLICT: 0, CORRIDOR_CONFLICT: 1, RECTANGLE_CONFLICT: 2, VERTEX_CONFLICT: 3, EDGE_CONFLICT: 3}
 PRIORITY_NAMES = {CARDINAL: "cardinal", SEMI_CARDINAL: "semi-cardinal", NON_CARDINAL: "non-cardinal"}
 
 
@@ -53,7 +50,7 @@ class Node:
         self.g = sum(len(p) - 1 for p in paths)
         self.h = 0
         self.h_done = False
-        self.lbs: list[int] | None = None
+        self.lbs = [len(p) - 1 for p in paths]  # lower bounds on each agent's cost (ECBS); the costs in CBS
         self.conflicts: list[Conflict] = []
         self.prio: dict[Conflict, int] = {}
         self.npairs = 0
@@ -64,7 +61,7 @@ class Node:
 
     def set_conflicts(self, conflicts: list[Conflict]) -> None:
         self.conflicts = conflicts
-        self.npairs = len({(c[1], c[2]) for c in conflicts})
+        self.npairs = len({c.pair for c in conflicts})
 
 
 def constraints_for(node: Node | None, agent: int) -> list[Constraint]:
@@ -72,7 +69,7 @@ def constraints_for(node: Node | None, agent: int) -> list[Constraint]:
     out: list[Constraint] = []
     while node is not None:
         for c in node.new:
-            if c[1] == agent or c[0] in EVERYONE:
+            if c.agent == agent or c.kind in EVERYONE:
                 out.append(c)
         node = node.parent
     return out
@@ -83,23 +80,23 @@ def branches(conflict: Conflict, target_reasoning: bool, positive: int | None = 
 
     ``positive``: split a vertex or edge conflict disjointly on this agent (``a1`` or ``a2``).
     """
-    kind, a1, a2, u, v, t = conflict[:6]
+    kind, a1, a2, u, v, t = conflict.kind, conflict.a1, conflict.a2, conflict.cell, conflict.cell2, conflict.t
+    C = Constraint
     if positive is not None and kind == VERTEX_CONFLICT:
-        return [((POSITIVE, positive, u, -1, t),), ((VERTEX, positive, u, -1, t),)]
+        return [(C(POSITIVE, positive, u, -1, t),), (C(VERTEX, positive, u, -1, t),)]
     if positive is not None and kind == EDGE_CONFLICT:
         frm, to = (u, v) if positive == a1 else (v, u)
-        return [((POSITIVE, positive, frm, to, t),), ((EDGE, positive, frm, to, t),)]
+        return [(C(POSITIVE, positive, frm, to, t),), (C(EDGE, positive, frm, to, t),)]
     if kind == CORRIDOR_CONFLICT:
-        t1, t2 = conflict[6], conflict[7]
-        return [((RANGE, a1, u, 0, t1),), ((RANGE, a2, v, 0, t2),)]
+        return [(C(RANGE, a1, u, 0, conflict.t1),), (C(RANGE, a2, v, 0, conflict.t2),)]
     if kind == RECTANGLE_CONFLICT:
-        b1, b2 = conflict[6], conflict[7]
-        return [tuple((VERTEX, a1, c, -1, tc) for c, tc in b1), tuple((VERTEX, a2, c, -1, tc) for c, tc in b2)]
+        return [tuple(C(VERTEX, a1, c, -1, tc) for c, tc in conflict.barrier1),
+                tuple(C(VERTEX, a2, c, -1, tc) for c, tc in conflict.barrier2)]
     if kind == EDGE_CONFLICT:
-        return [((EDGE, a1, u, v, t),), ((EDGE, a2, v, u, t),)]
+        return [(C(EDGE, a1, u, v, t),), (C(EDGE, a2, v, u, t),)]
     if kind == TARGET_CONFLICT and target_reasoning:
-        return [((LENGTH_GT, a1, u, -1, t),), ((LENGTH_LE, a1, u, -1, t),)]
-    return [((VERTEX, a1, u, -1, t),), ((VERTEX, a2, u, -1, t),)]
+        return [(C(LENGTH_GT, a1, u, -1, t),), (C(LENGTH_LE, a1, u, -1, t),)]
+    return [(C(VERTEX, a1, u, -1, t),), (C(VERTEX, a2, u, -1, t),)]
 
 
 def agents_to_replan(constraint: Constraint, occ: np.ndarray) -> list[int]:
@@ -125,9 +122,9 @@ def agents_to_replan(constraint: Constraint, occ: np.ndarray) -> list[int]:
 
 def changed_agents(constraint: Constraint, num_agents: int) -> Sequence[int]:
     """The agents whose constraint set grows with ``constraint``."""
-    if constraint[0] in EVERYONE:
+    if constraint.kind in EVERYONE:
         return range(num_agents)
-    return (constraint[1],)
+    return (constraint.agent,)
 
 
 def classify(conflict: Conflict, mdd_of) -> int:
@@ -146,7 +143,7 @@ def classify(conflict: Conflict, mdd_of) -> int:
 
 def cardinal_sides(conflict: Conflict, mdd_of) -> tuple[bool, bool]:
     """Whether the constraint on ``a1`` (resp. ``a2``) of a vertex, edge or target conflict raises its cost."""
-    kind, a1, a2, u, v, t = conflict[:6]
+    kind, a1, a2, u, v, t = conflict.kind, conflict.a1, conflict.a2, conflict.cell, conflict.cell2, conflict.t
     if kind == EDGE_CONFLICT:
         m1, m2 = mdd_of(a1), mdd_of(a2)
         c1 = m1.single_at(t - 1) == u and m1.single_at(t) == v
@@ -158,16 +155,3 @@ def cardinal_sides(conflict: Conflict, mdd_of) -> tuple[bool, bool]:
         c1 = mdd_of(a1).single_at(t) == u
         c2 = mdd_of(a2).single_at(t) == u
     return c1, c2
-
-
-def selection_key(conflict: Conflict, prio: int) -> tuple[int, int, int, int, int, int]:
-    """The split order: target conflicts first, then priority (cardinal, semi-cardinal,
-    non-cardinal), then kind (corridor, rectangle, vertex/edge), then earliest, then agents.
-
-    CBSH2-RTC orders by priority first. Putting target conflicts first halved our run
-    time on the shared 40–50 agent instances (687 against 1540 expansions; docs/mapf.md):
-    a target split with length constraints settles a finished agent for every other
-    agent at once. Ranking all symmetry kinds above priority was 25% slower on room maps.
-    """
-    kind, a1, a2, _, _, t = conflict[:6]
-    return (0 if kind == TARGET_CONFLICT else 1, prio, TYPE_RANK[kind], t, a1, a2)

@@ -9,7 +9,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.engine.mapf.conflicts import occupancy
 from app.engine.mapf.constraints import EDGE, LENGTH_GT, LENGTH_LE, VERTEX, build_table
 from app.engine.mapf.environment import GridEnvironment
 from app.engine.mapf.grid import Grid
@@ -159,9 +158,10 @@ def test_conflict_avoidance_picks_the_free_equal_cost_path():
     grid = Grid(3, 3)
     env = GridEnvironment(grid, [(0, 0), (1, 1)], [(2, 2), (1, 1)])
     # agent 1 sits on the centre; agent 0 has 6 shortest paths, 4 avoid the centre
-    occ = occupancy([(0,), (grid.cell_id((1, 1)),)])
-    cat = env.cat_base(occ).for_agent(0, env.goals[0])
-    path, conflicts = space_time_astar(env.succ, env.h[0], 0, 8, build_table(grid.size, 0, 8, []), cat)
+    table = env.avoidance()
+    table.sync([(0,), (grid.cell_id((1, 1)),)])
+    with table.avoiding(0) as cat:
+        path, conflicts = space_time_astar(env.succ, env.h[0], 0, 8, build_table(grid.size, 0, 8, []), cat)
     assert len(path) == 5 and conflicts == 0 and grid.cell_id((1, 1)) not in path
 
 

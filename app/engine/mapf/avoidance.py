@@ -1,0 +1,295 @@
+"""The conflict-avoidance table (CAT) of one search, kept in step with the node expanded.
+
+The low level breaks ties towards paths with fewer conflicts with the other agents'
+current paths (CBSH2-RTC's CAT; Sharon et al., AIJ 2015, section 4.3). The table counts
+every agent's padded path per ``(cell, time)`` (``t < horizon``, the longest current
+path; an agent stays on its goal after its final arrival), its moves (for swaps), and
+which cells are somebody's goal (for ``t ≥ horizon``).
+
+*Incremental.* One table serves a whole search. :meth:`AvoidanceTable.sync` moves it
+to a node by replacing only the rows whose path differs (paths are immutable tuples
+shared between parent and child, so "differs" is an identity test): a child's table
+is its parent's minus the re-planned agent's old path plus its new one, O(T) per
+changed agent instead of O(n·T + horizon·cells) per expansion. :meth:`avoiding`
+lends the table to one agent's search with that agent's own row taken out (and puts
+it back afterwards); nothing is copied. When more than a quarter of the rows differ
+it is rebuilt with numpy; ``incremental=False`` rebuilds on every sync (the previous
+behaviour, kept as the baseline of ``hvbta bench mapf --cat``).
+
+*Representation.* Up to ``DENSE_CAT_LIMIT`` time-cells a flat ``bytearray`` indexed
+``t * size + v`` (counts capped by the byte: more than 255 agents on one cell at one
+time is not represented), beyond it a dict of the occupied keys. Moves are counted
+in a dict keyed ``(t * size + v) * size + u``: moving ``v → u`` from ``t`` to ``t + 1`` swaps
+with an agent that moves ``u → v`` then.
+"""
+
+from __future__ import annotations
+
+from bisect import bisect_right
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import numpy as np
+
+DENSE_CAT_LIMIT = 2_000_000  # time steps × cells up to which the counts are a flat byte table
+
+
+class SparseCounts(dict):
+    """Counts of the occupied keys; a missing key counts 0 (and is not inserted)."""
+
+    def __missing__(self, key: int) -> int:
+        return 0
+
+
+@dataclass(slots=True)
+class ConflictAvoidance:
+    """What one agent's search reads: the other agents' paths as counts (tie-breaking only).
+
+    ``occ[t * size + v]``: other agents on ``v`` at ``t`` (``t < horizon``); ``final[v]``: 1 where
+    another agent stays for ever (read for ``t ≥ horizon``); ``moves``: keys of moves that
+    swap with another agent; ``goal_times``: sorted times (with repetition) at which
+    another agent is on this agent's goal; ``own_moves``: keys in ``moves`` that are the
+    agent's own (empty when the table already left them out).
+    """
+
+    horizon: int
+    occ: bytes | bytearray | dict
+    final: bytes | bytearray
+    moves: set[int] | dict = field(default_factory=set)
+    goal_times: list[int] = field(default_factory=list)
+    own_moves: frozenset[int] = frozenset()
+
+    def conflicts_after(self, t: int) -> int:
+        """How many times another agent is on the goal after ``t`` (finishing at ``t`` meets them)."""
+        return len(self.goal_times) - bisect_right(self.goal_times, t) if self.goal_times else 0
+
+
+class AvoidanceTable:
+    """Counts of the agents' current paths on a graph of ``size`` vertices (see the module doc).
+
+    ``goals[a]`` is agent ``a``'s goal. Rows start absent; :meth:`set_row` and :meth:`sync`
+    put paths in (``None`` takes a row out).
+    """
+
+    def __init__(self, size: int, goals: Sequence[int], *, incremental: bool = True):
+        self.size = size
+        self.goals = [int(g) for g in goals]
+        self.n = len(self.goals)
+        self.incremental = incremental
+        self.paths: list[tuple[int, ...] | None] = [None] * self.n
+        self.lengths = [0] * self.n
+        self.horizon = 0
+        self.capacity = 0  # time steps the dense buffer holds
+        self.dense = True
+        self.counts: bytearray | SparseCounts = bytearray()
+        self.final = bytearray(size)
+        self.moves: dict[int, int] = {}
+        self.rebuilds = 0
+
+    # ------------------------------------------------------------------ rows
+
+    def sync(self, paths: Sequence[tuple[int, ...] | None]) -> None:
+        """Make the table count exactly ``paths`` (by identity: unchanged rows cost nothing)."""
+        cur = self.paths
+        changed = [a for a in range(self.n) if cur[a] is not paths[a]]
+        if not changed:
+            return
+        if not self.incremental or 4 * len(changed) > self.n:
+            self._rebuild(paths)
+            return
+        for a in changed:
+            self._remove(a)
+        self._fit_horizon(max((self.lengths[b] for b in range(self.n) if b not in changed),
+                              default=0), changed, paths)
+        for a in changed:
+            self._add(a, paths[a])
+
+    def set_row(self, agent: int, path: tuple[int, ...] | None) -> None:
+        """Count ``path`` as ``agent``'s row (``None``: no row)."""
+        if self.paths[agent] is path:
+            return
+        paths = list(self.paths)
+        paths[agent] = path
+        if not self.incremental:
+            self._rebuild(paths)
+            return
+        self._remove(agent)
+        self._fit_horizon(max((self.lengths[b] for b in range(self.n) if b != agent), default=0), [agent], paths)
+        self._add(agent, path)
+
+    @contextmanager
+    def avoiding(self, agent: int) -> Iterator[ConflictAvoidance]:
+        """The CAT of ``agent``: the table without its own row, lent for the duration of the block."""
+        path = self.paths[agent]
+        goal = self.goals[agent]
+        if path is not None:
+            self._count_row(path, self.horizon, -1)
+            self._count_moves(path, -1)
+        was_final = self.final[goal]
+        self.final[goal] = 0
+        try:
+            yield ConflictAvoidance(self.horizon, self.counts, self.final, self.moves, self._goal_times(goal))
+        finally:
+            self.final[goal] = was_final
+            if path is not None:
+                self._count_row(path, self.horizon, 1)
+                self._count_moves(path, 1)
+
+    # ------------------------------------------------------------------ internals
+
+    def _goal_times(self, goal: int) -> list[int]:
+        h, size = self.horizon, self.size
+        if h == 0:
+            return []
+        if self.dense:
+            col = np.frombuffer(self.counts, dtype=np.uint8)[goal: h * size: size]
+            return np.repeat(np.arange(h), col).tolist()
+        counts = self.counts
+        return [t for t in range(h) for _ in range(counts[t * size + goal])]
+
+    def _padded(self, path: tuple[int, ...], horizon: int) -> np.ndarray:
+        n = len(path)
+        row = np.empty(horizon, dtype=np.int64)
+        row[:min(n, horizon)] = path[:horizon]
+        row[n:] = path[-1]
+        return row + np.arange(horizon, dtype=np.int64) * self.size
+
+    def _count_row(self, path: tuple[int, ...], horizon: int, sign: int) -> None:
+        if horizon == 0:
+            return
+        if self.dense:
+            view = np.frombuffer(self.counts, dtype=np.uint8)
+            keys = self._padded(path, horizon)
+            if sign > 0:
+                view[keys] += 1
+            else:
+                view[keys] -= 1
+            return
+        counts = self.counts
+        size = self.size
+        last = len(path) - 1
+        for t in range(horizon):
+            key = t * size + path[t if t < last else last]
+            value = counts[key] + sign
+            if value:
+                counts[key] = value
+            else:
+                del counts[key]
+
+    def _count_moves(self, path: tuple[int, ...], sign: int) -> None:
+        moves, size = self.moves, self.size
+        for t in range(len(path) - 1):
+            a, b = path[t], path[t + 1]
+            if a != b:
+                key = (t * size + b) * size + a
+                value = moves.get(key, 0) + sign
+                if value:
+                    moves[key] = value
+                else:
+                    del moves[key]
+
+    def _remove(self, agent: int) -> None:
+        path = self.paths[agent]
+        if path is None:
+            return
+        self._count_row(path, self.horizon, -1)
+        self._count_moves(path, -1)
+        self.final[self.goals[agent]] = 0
+        self.paths[agent] = None
+        self.lengths[agent] = 0
+
+    def _add(self, agent: int, path: tuple[int, ...] | None) -> None:
+        if path is None:
+            return
+        self.paths[agent] = path
+        self.lengths[agent] = len(path)
+        self._count_row(path, self.horizon, 1)
+        self._count_moves(path, 1)
+        self.final[self.goals[agent]] = 1
+
+    def _fit_horizon(self, others: int, incoming: Sequence[int], paths: Sequence[tuple[int, ...] | None]) -> None:
+        """Set the horizon to the longest of the present rows (max length ``others``) and the
+        incoming ones, padding or un-padding the present rows on their goals."""
+        new = max([others] + [len(p) for a in incoming if (p := paths[a]) is not None])
+        old = self.horizon
+        if new == old:
+            return
+        present = [b for b in range(self.n) if self.paths[b] is not None]
+        if self.dense and new * self.size > DENSE_CAT_LIMIT:
+            self._rebuild_rows(present, new)
+            return
+        if new > self.capacity and self.dense:
+            cap = max(new, 2 * self.capacity, 8)
+            if cap * self.size > DENSE_CAT_LIMIT:
+                cap = new
+            self.counts.extend(bytes((cap - self.capacity) * self.size))
+            self.capacity = cap
+        lo, hi, sign = (old, new, 1) if new > old else (new, old, -1)
+        if present and hi > lo:
+            goals = np.asarray([self.goals[b] for b in present], dtype=np.int64)
+            keys = (goals[:, None] + (np.arange(lo, hi, dtype=np.int64) * self.size)[None, :]).ravel()
+            if self.dense:
+                view = np.frombuffer(self.counts, dtype=np.uint8)
+                if sign > 0:
+                    view[keys] += 1
+                else:
+                    view[keys] -= 1
+            else:
+                counts = self.counts
+                for key in keys.tolist():
+                    value = counts[key] + sign
+                    if value:
+                        counts[key] = value
+                    else:
+                        del counts[key]
+        self.horizon = new
+
+    def _rebuild_rows(self, present: Sequence[int], horizon: int) -> None:
+        keep = set(present)
+        self._rebuild([self.paths[b] if b in keep else None for b in range(self.n)], horizon)
+
+    def _rebuild(self, paths: Sequence[tuple[int, ...] | None], horizon: int | None = None) -> None:
+        """Count ``paths`` from scratch with numpy (O(n·T + horizon·cells) dense)."""
+        self.rebuilds += 1
+        size = self.size
+        present = [a for a in range(self.n) if paths[a] is not None]
+        self.paths = [None] * self.n
+        self.lengths = [0] * self.n
+        for a in present:
+            self.paths[a] = paths[a]
+            self.lengths[a] = len(paths[a])  # type: ignore[arg-type]
+        h = horizon if horizon is not None else max((self.lengths[a] for a in present), default=0)
+        self.horizon = h
+        self.final = bytearray(size)
+        for a in present:
+            self.final[self.goals[a]] = 1
+        self.moves = {}
+        if not present or h == 0:
+            self.dense, self.counts, self.capacity = True, bytearray(), 0
+            for a in present:
+                self._count_moves(paths[a], 1)  # type: ignore[arg-type]
+            return
+        occ = np.empty((len(present), h), dtype=np.int64)
+        for k, a in enumerate(present):
+            p = paths[a]
+            n = len(p)  # type: ignore[arg-type]
+            occ[k, :min(n, h)] = p[:h]  # type: ignore[index]
+            occ[k, n:] = p[-1]  # type: ignore[index]
+        keys = (occ + (np.arange(h, dtype=np.int64) * size)[None, :]).ravel()
+        self.dense = h * size <= DENSE_CAT_LIMIT
+        if self.dense:
+            cap = h
+            self.counts = bytearray(np.minimum(np.bincount(keys, minlength=cap * size), 255).astype(np.uint8).tobytes())
+            self.capacity = cap
+        else:
+            values, counts = np.unique(keys, return_counts=True)
+            self.counts = SparseCounts(zip(values.tolist(), counts.tolist()))
+            self.capacity = 0
+        if h > 1:
+            a_, b_ = occ[:, :-1], occ[:, 1:]
+            moving = a_ != b_
+            if moving.any():
+                ts = np.nonzero(moving)[1]
+                values, counts = np.unique((ts * size + b_[moving]) * size + a_[moving], return_counts=True)
+                self.moves = dict(zip(values.tolist(), counts.tolist()))
