@@ -1,9 +1,11 @@
 """Helpers for the MAPF tests: tiny grids and an independent brute-force optimum.
 
 :func:`brute_force_cost` runs Dijkstra over *joint* states (every agent's cell plus
-which agents have committed to stay on their goal for ever). Each time step costs
-one per uncommitted agent, so an agent's cost is its final arrival time; vertex and
-swap conflicts are checked on every joint move. It shares no code with the solvers.
+which agents have committed to stay on their goal for ever, and the time while a
+hold lasts). Each time step costs one per uncommitted agent, so an agent's cost is
+its final arrival time; vertex and swap conflicts are checked on every joint move;
+an agent with ``holds[a] = h`` stays on its start for ``t = 0..h``. It shares no code
+with the solvers.
 """
 
 from __future__ import annotations
@@ -26,38 +28,44 @@ def grid_from_rows(rows: list[str]) -> Grid:
     return Grid(len(rows[0]), len(rows), blocked)
 
 
-def brute_force_cost(grid: Grid, starts, goals, *, max_cost: int = 60) -> int | None:
+def brute_force_cost(grid: Grid, starts, goals, *, max_cost: int = 60, holds=None) -> int | None:
     """The optimal sum of costs, or None if none ≤ ``max_cost``."""
     n = len(starts)
     starts = tuple(tuple(s) for s in starts)
     goals = tuple(tuple(g) for g in goals)
+    holds = tuple(holds) if holds is not None else (0,) * n
+    last_hold = max(holds, default=0)
 
     def free(c):
         return 0 <= c[0] < grid.width and 0 <= c[1] < grid.height and not grid.blocked[c[1] * grid.width + c[0]]
 
-    start = (starts, (False,) * n)
+    start = (starts, (False,) * n, 0)
     dist = {start: 0}
     heap = [(0, start)]
     while heap:
         d, state = heapq.heappop(heap)
         if d > dist.get(state, 1 << 60) or d > max_cost:
             continue
-        pos, done = state
+        pos, done, t = state
         if all(done):
             return d
         # commit: an agent on its goal may stop for ever (no cost)
         for a in range(n):
             if not done[a] and pos[a] == goals[a]:
-                nxt = (pos, done[:a] + (True,) + done[a + 1:])
+                nxt = (pos, done[:a] + (True,) + done[a + 1:], t)
                 if d < dist.get(nxt, 1 << 60):
                     dist[nxt] = d
                     heapq.heappush(heap, (d, nxt))
         active = [a for a in range(n) if not done[a]]
         step = len(active)
+        nt = min(t + 1, last_hold + 1)  # after the last hold the time no longer matters
         for choice in itertools.product(MOVES, repeat=step):
             new = list(pos)
             ok = True
             for a, (dx, dy) in zip(active, choice):
+                if (dx, dy) != (0, 0) and t + 1 <= holds[a]:
+                    ok = False  # still held on its start
+                    break
                 c = (pos[a][0] + dx, pos[a][1] + dy)
                 if not free(c):
                     ok = False
@@ -67,7 +75,7 @@ def brute_force_cost(grid: Grid, starts, goals, *, max_cost: int = 60) -> int | 
                 continue
             if any(new[a] == pos[b] and new[b] == pos[a] and a != b for a in range(n) for b in range(a + 1, n)):
                 continue
-            nxt = (tuple(new), done)
+            nxt = (tuple(new), done, nt)
             nd = d + step
             if nd < dist.get(nxt, 1 << 60):
                 dist[nxt] = nd
