@@ -51,7 +51,7 @@ import numpy as np
 from .mapf.grid import Grid
 from .mapf.instance import MapfInputError
 from .mapf.result import MapfResult
-from .mapf.solver import solve
+from .mapf.solver import prepare
 
 Cell = tuple[int, int]
 PLANNERS = ("cbs", "ecbs")
@@ -321,6 +321,7 @@ def _search_round(record: RoundPaths, grid: Grid, starts: list[Cell], goals: lis
             plan.append(("ecbs", w))
         plan += [("ecbs", round(w * m, 6)) for m in ESCALATION]
     part_end = clock() + max(deadline - clock(), 0.0) / max(rounds_left, 1)
+    problem = None
     for n, (algo, weight) in enumerate(plan):
         remaining = deadline - clock()
         if remaining <= 0:
@@ -334,8 +335,9 @@ def _search_round(record: RoundPaths, grid: Grid, starts: list[Cell], goals: lis
             part = max(part_end - clock(), 0.0)
             limit = max(part * (share if n == 0 else ECBS_TIME_SHARE), 1e-3)
         try:
-            result = solve(grid, starts, goals, algo=algo, w=weight, time_limit_s=limit, cancel=cancel, progress=report,
-                           names=names)
+            if problem is None:  # built once: every attempt shares the environment, distances and root paths
+                problem = prepare(grid, starts, goals, names=names)
+            result = problem.solve(algo=algo, w=weight, time_limit_s=limit, cancel=cancel, progress=report)
         except MapfInputError as exc:  # cannot happen for checked rounds; never hide it
             return PathFailure(k, "input", f"round {k}: the planner rejected the round: {exc}")
         record.attempts.append(Attempt(result, limit))
