@@ -411,20 +411,20 @@ def test_the_time_limit_is_shared_by_the_rounds():
 
 def test_a_hard_round_climbs_the_ladder_without_starving_the_later_rounds(monkeypatch):
     """Each attempt but the last gets a share of the round's part; the last all that remains."""
-    import app.engine.schedule as schedule
     from app.engine.mapf.result import MapfResult
+    from app.engine.mapf.solver import MapfProblem
 
     now = [0.0]
     calls: list[tuple[int, str, float | None, float]] = []
-    real = schedule.solve
+    real = MapfProblem.solve
 
-    def fake(grid, starts, goals, *, algo, w, time_limit_s, **kw):
+    def fake(problem, *, algo, w, time_limit_s, **kw):
         calls.append((current[0], algo, w if algo == "ecbs" else None, time_limit_s))
         if current[0] == 0 and not (algo == "ecbs" and w >= 3.0):  # round 0: only the loosest bound works
             now[0] += time_limit_s  # a timeout uses its whole limit
-            return MapfResult(status="timeout", algo=algo, names=list(kw["names"]), stopped_by="time_limit",
+            return MapfResult(status="timeout", algo=algo, names=list(problem.names), stopped_by="time_limit",
                               lower_bound=1, w=w if algo == "ecbs" else None)
-        return real(grid, starts, goals, algo=algo, w=w, time_limit_s=time_limit_s, **kw)
+        return real(problem, algo=algo, w=w, time_limit_s=time_limit_s, **kw)
 
     current = [0]
 
@@ -432,7 +432,7 @@ def test_a_hard_round_climbs_the_ladder_without_starving_the_later_rounds(monkey
         if event["event"] == "round":
             current[0] = event["round"]
 
-    monkeypatch.setattr(schedule, "solve", fake)
+    monkeypatch.setattr(MapfProblem, "solve", fake)
     grid = Grid(4, 1)
     rounds = [[Job(0, f"t{k}", (k + 1, 0), 1)] for k in range(3)]
     plan = plan_paths(grid, ["a"], [(0, 0)], [0], rounds, time_limit_s=12, clock=lambda: now[0], progress=on)
