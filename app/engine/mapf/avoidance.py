@@ -79,10 +79,12 @@ class AvoidanceTable:
         self.incremental = incremental
         self.paths: list[tuple[int, ...] | None] = [None] * self.n
         self.lengths = [0] * self.n
+        self.length_count: dict[int, int] = {}  # how many present rows have each length
+        self.move_keys: list[list[int]] = [[] for _ in range(self.n)]  # each present row's move keys
         self.horizon = 0
         self.capacity = 0  # time steps the dense buffer holds
-        self.dense = True
-        self.counts: bytearray | SparseCounts = bytearray()
+        self.dense = self._wants_dense(0, 0)
+        self.counts: bytearray | SparseCounts = bytearray() if self.dense else SparseCounts()
         self.final = bytearray(size)
         self.moves: dict[int, int] = {}
         self.rebuilds = 0
@@ -100,8 +102,7 @@ class AvoidanceTable:
             return
         for a in changed:
             self._remove(a)
-        self._fit_horizon(max((self.lengths[b] for b in range(self.n) if b not in changed),
-                              default=0), changed, paths)
+        self._fit_horizon(max(self.length_count, default=0), changed, paths)
         for a in changed:
             self._add(a, paths[a])
 
@@ -115,7 +116,7 @@ class AvoidanceTable:
             self._rebuild(paths)
             return
         self._remove(agent)
-        self._fit_horizon(max((self.lengths[b] for b in range(self.n) if b != agent), default=0), [agent], paths)
+        self._fit_horizon(max(self.length_count, default=0), [agent], paths)
         self._add(agent, path)
 
     @contextmanager
@@ -125,7 +126,7 @@ class AvoidanceTable:
         goal = self.goals[agent]
         if path is not None:
             self._count_row(path, self.horizon, -1)
-            self._count_moves(path, -1)
+            self._count_moves(self.move_keys[agent], -1)
         was_final = self.final[goal]
         self.final[goal] = 0
         try:
@@ -134,7 +135,7 @@ class AvoidanceTable:
             self.final[goal] = was_final
             if path is not None:
                 self._count_row(path, self.horizon, 1)
-                self._count_moves(path, 1)
+                self._count_moves(self.move_keys[agent], 1)
 
     # ------------------------------------------------------------------ internals
 
@@ -177,48 +178,61 @@ class AvoidanceTable:
             else:
                 del counts[key]
 
-    def _count_moves(self, path: tuple[int, ...], sign: int) -> None:
-        moves, size = self.moves, self.size
-        for t in range(len(path) - 1):
-            a, b = path[t], path[t + 1]
-            if a != b:
-                key = (t * size + b) * size + a
-                value = moves.get(key, 0) + sign
-                if value:
-                    moves[key] = value
-                else:
-                    del moves[key]
+    def _move_keys(self, path: tuple[int, ...]) -> list[int]:
+        """Keys ``(t * size + b) * size + a`` of the path's moves ``a → b`` from ``t`` (what a swap would be)."""
+        size = self.size
+        return [(t * size + b) * size + a for t, (a, b) in enumerate(zip(path, path[1:])) if a != b]
+
+    def _count_moves(self, keys: list[int], sign: int) -> None:
+        moves = self.moves
+        for key in keys:
+            value = moves.get(key, 0) + sign
+            if value:
+                moves[key] = value
+            else:
+                del moves[key]
 
     def _remove(self, agent: int) -> None:
         path = self.paths[agent]
         if path is None:
             return
         self._count_row(path, self.horizon, -1)
-        self._count_moves(path, -1)
+        self._count_moves(self.move_keys[agent], -1)
         self.final[self.goals[agent]] = 0
         self.paths[agent] = None
+        n = self.lengths[agent]
+        left = self.length_count[n] - 1
+        if left:
+            self.length_count[n] = left
+        else:
+            del self.length_count[n]
         self.lengths[agent] = 0
+        self.move_keys[agent] = []
 
     def _add(self, agent: int, path: tuple[int, ...] | None) -> None:
         if path is None:
             return
         self.paths[agent] = path
-        self.lengths[agent] = len(path)
+        n = self.lengths[agent] = len(path)
+        self.length_count[n] = self.length_count.get(n, 0) + 1
         self._count_row(path, self.horizon, 1)
-        self._count_moves(path, 1)
+        keys = self.move_keys[agent] = self._move_keys(path)
+        self._count_moves(keys, 1)
         self.final[self.goals[agent]] = 1
 
     def _fit_horizon(self, others: int, incoming: Sequence[int], paths: Sequence[tuple[int, ...] | None]) -> None:
         """Set the horizon to the longest of the present rows (max length ``others``) and the
         incoming ones, padding or un-padding the present rows on their goals."""
-        new = max([others] + [len(p) for a in incoming if (p := paths[a]) is not None])
+        lengths = [len(p) for a in incoming if (p := paths[a]) is not None]
+        new = max([others, *lengths])
         old = self.horizon
+        rows = sum(self.length_count.values()) + len(lengths)
+        if self.dense != self._wants_dense(new, rows):  # switch the representation
+            self._rebuild_rows([b for b in range(self.n) if self.paths[b] is not None], new, rows)
+            return
         if new == old:
             return
         present = [b for b in range(self.n) if self.paths[b] is not None]
-        if self.dense and new * self.size > DENSE_CAT_LIMIT:
-            self._rebuild_rows(present, new)
-            return
         if new > self.capacity and self.dense:
             cap = max(new, 2 * self.capacity, 8)
             if cap * self.size > DENSE_CAT_LIMIT:
@@ -245,30 +259,42 @@ class AvoidanceTable:
                         del counts[key]
         self.horizon = new
 
-    def _rebuild_rows(self, present: Sequence[int], horizon: int) -> None:
-        keep = set(present)
-        self._rebuild([self.paths[b] if b in keep else None for b in range(self.n)], horizon)
+    def _wants_dense(self, horizon: int, rows: int) -> bool:
+        """Dense when the table fits and the rows fill it enough (two agents on a big map: sparse)."""
+        return horizon * self.size <= DENSE_CAT_LIMIT and self.size <= 64 * max(rows, 1)
 
-    def _rebuild(self, paths: Sequence[tuple[int, ...] | None], horizon: int | None = None) -> None:
+    def _rebuild_rows(self, present: Sequence[int], horizon: int, rows: int) -> None:
+        keep = set(present)
+        self._rebuild([self.paths[b] if b in keep else None for b in range(self.n)], horizon, rows)
+
+    def _rebuild(self, paths: Sequence[tuple[int, ...] | None], horizon: int | None = None,
+                 rows: int | None = None) -> None:
         """Count ``paths`` from scratch with numpy (O(n·T + horizon·cells) dense)."""
         self.rebuilds += 1
         size = self.size
         present = [a for a in range(self.n) if paths[a] is not None]
         self.paths = [None] * self.n
         self.lengths = [0] * self.n
+        self.length_count = {}
+        self.move_keys = [[] for _ in range(self.n)]
         for a in present:
-            self.paths[a] = paths[a]
-            self.lengths[a] = len(paths[a])  # type: ignore[arg-type]
+            p = paths[a]
+            assert p is not None
+            self.paths[a] = p
+            n = self.lengths[a] = len(p)
+            self.length_count[n] = self.length_count.get(n, 0) + 1
+            self.move_keys[a] = self._move_keys(p)
         h = horizon if horizon is not None else max((self.lengths[a] for a in present), default=0)
         self.horizon = h
         self.final = bytearray(size)
         for a in present:
             self.final[self.goals[a]] = 1
         self.moves = {}
+        for a in present:
+            self._count_moves(self.move_keys[a], 1)
+        self.dense = self._wants_dense(h, len(present) if rows is None else rows)
         if not present or h == 0:
-            self.dense, self.counts, self.capacity = True, bytearray(), 0
-            for a in present:
-                self._count_moves(paths[a], 1)  # type: ignore[arg-type]
+            self.counts, self.capacity = (bytearray(), 0) if self.dense else (SparseCounts(), 0)
             return
         occ = np.empty((len(present), h), dtype=np.int64)
         for k, a in enumerate(present):
@@ -277,7 +303,6 @@ class AvoidanceTable:
             occ[k, :min(n, h)] = p[:h]  # type: ignore[index]
             occ[k, n:] = p[-1]  # type: ignore[index]
         keys = (occ + (np.arange(h, dtype=np.int64) * size)[None, :]).ravel()
-        self.dense = h * size <= DENSE_CAT_LIMIT
         if self.dense:
             cap = h
             self.counts = bytearray(np.minimum(np.bincount(keys, minlength=cap * size), 255).astype(np.uint8).tobytes())
@@ -286,10 +311,3 @@ class AvoidanceTable:
             values, counts = np.unique(keys, return_counts=True)
             self.counts = SparseCounts(zip(values.tolist(), counts.tolist()))
             self.capacity = 0
-        if h > 1:
-            a_, b_ = occ[:, :-1], occ[:, 1:]
-            moving = a_ != b_
-            if moving.any():
-                ts = np.nonzero(moving)[1]
-                values, counts = np.unique((ts * size + b_[moving]) * size + a_[moving], return_counts=True)
-                self.moves = dict(zip(values.tolist(), counts.tolist()))

@@ -102,19 +102,40 @@ def build_mdd(
     return Mdd(cost, levels, singles, table)
 
 
+DEPENDENCY_PAIR_LIMIT = 50_000  # pairs of cells in one level of the merged MDD before giving up (see dependent)
+
+
 def dependent(m1: Mdd, m2: Mdd, succ: Sequence[Sequence[int]]) -> bool:
     """Whether two agents cannot both follow cost-optimal paths without a conflict.
 
     Merges the two MDDs level by level into pairs of cells (no vertex conflict, no
     swap), each agent staying on its goal after its own cost; the agents are
     *dependent* (Li et al., IJCAI 2019, DG) when no pair survives to the last level.
-    O(Σ_t |pairs_t| · degree²).
+
+    Only the levels where the two MDDs can meet are merged: before the first level
+    that shares a cell (or allows a swap) every pair of cells is reachable without a
+    conflict (each MDD cell lies on an optimal path), after the last one every
+    surviving pair goes on to the goals. A merged level of more than
+    ``DEPENDENCY_PAIR_LIMIT`` pairs answers "independent": an under-estimate, so the
+    DG/WDG heuristic stays admissible (wide MDDs of long paths on open maps are
+    rarely dependent anyway). O(Σ_t |pairs_t| · degree²) over the meeting levels.
     """
     size = len(succ)
     depth = max(m1.cost, m2.cost)
+    meet = [t for t in range(depth + 1) if not m1.cells_at(t).isdisjoint(m2.cells_at(t))
+            or (t > 0 and not m1.cells_at(t - 1).isdisjoint(m2.cells_at(t))
+                and not m2.cells_at(t - 1).isdisjoint(m1.cells_at(t)))]
+    if not meet:
+        return False
+    first, last = meet[0], meet[-1]
+    if first == 0:
+        return True  # both start on one cell: cannot happen for distinct starts
+    before1, before2 = m1.cells_at(first - 1), m2.cells_at(first - 1)
+    if len(before1) * len(before2) > DEPENDENCY_PAIR_LIMIT:
+        return False
     e1, e2 = m1.table.edge, m2.table.edge
-    frontier = {(next(iter(m1.levels[0])), next(iter(m2.levels[0])))}
-    for t in range(1, depth + 1):
+    frontier = {(a, b) for a in before1 for b in before2}
+    for t in range(first, last + 1):
         l1, l2 = m1.cells_at(t), m2.cells_at(t)
         nxt: set[tuple[int, int]] = set()
         base = t * size
@@ -135,6 +156,8 @@ def dependent(m1: Mdd, m2: Mdd, succ: Sequence[Sequence[int]]) -> bool:
                         nxt.add((u, v))
         if not nxt:
             return True
+        if len(nxt) > DEPENDENCY_PAIR_LIMIT:
+            return False
         frontier = nxt
     return False
 

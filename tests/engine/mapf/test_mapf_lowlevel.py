@@ -204,3 +204,66 @@ def test_vertex_covers_against_brute_force(seed):
         (sum(x) for x in itertools.product((0, 1), repeat=n) if all(x[a] + x[b] >= 1 for a, b in edges)), default=0
     )
     assert vertex_cover(set(edges)) == unit
+
+
+def _mdd_paths(mdd, succ, size):
+    """Every path of an MDD (one cell per level), by depth-first search."""
+    out = []
+
+    def walk(path):
+        t = len(path) - 1
+        if t == mdd.cost:
+            out.append(tuple(path))
+            return
+        v = path[-1]
+        for u in succ[v]:
+            if u in mdd.levels[t + 1] and not (u != v and ((t + 1) * size + v) * size + u in mdd.table.edge):
+                walk(path + [u])
+
+    walk([next(iter(mdd.levels[0]))])
+    return out
+
+
+def _conflict_free(p, q):
+    depth = max(len(p), len(q))
+    at = lambda path, t: path[min(t, len(path) - 1)]  # noqa: E731
+    for t in range(depth):
+        if at(p, t) == at(q, t):
+            return False
+        if t and at(p, t) == at(q, t - 1) and at(q, t) == at(p, t - 1):
+            return False
+    return True
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_dependency_of_two_mdds_against_every_pair_of_paths(seed):
+    rng = np.random.default_rng(seed)
+    grid = Grid(4, 4, [(int(x), int(y)) for x, y in rng.integers(0, 4, size=(2, 2))])
+    free = [v for v in range(grid.size) if not grid.blocked[v]]
+    s1, g1, s2, g2 = (int(v) for v in rng.choice(free, size=4, replace=False))
+    env = GridEnvironment(grid, [grid.xy(s1), grid.xy(s2)], [grid.xy(g1), grid.xy(g2)])
+    if env.distance(0, s1) > 100 or env.distance(1, s2) > 100:
+        return
+    mdds = []
+    for a, (s, g) in enumerate(((s1, g1), (s2, g2))):
+        cons = [(VERTEX, a, int(rng.choice(free)), -1, int(rng.integers(1, 5)))] if rng.random() < 0.5 else []
+        table = build_table(grid.size, a, g, cons)
+        out = space_time_astar(env.succ, env.h[a], s, g, table)
+        if out is None:
+            return
+        mdds.append(build_mdd(env.succ, env.h[a], s, g, table, len(out[0]) - 1))
+    p1, p2 = (_mdd_paths(m, env.succ, grid.size) for m in mdds)
+    expected = not any(_conflict_free(p, q) for p in p1 for q in p2)
+    assert dependent(mdds[0], mdds[1], env.succ) == expected
+
+
+def test_a_merge_too_wide_counts_as_independent(monkeypatch):
+    import app.engine.mapf.mdd as mdd_module
+
+    grid = Grid(3, 1)
+    env = GridEnvironment(grid, [(0, 0), (2, 0)], [(2, 0), (0, 0)])
+    t0, t1 = build_table(grid.size, 0, 2, []), build_table(grid.size, 1, 0, [])
+    m0, m1 = build_mdd(env.succ, env.h[0], 0, 2, t0, 2), build_mdd(env.succ, env.h[1], 2, 0, t1, 2)
+    assert dependent(m0, m1, env.succ)
+    monkeypatch.setattr(mdd_module, "DEPENDENCY_PAIR_LIMIT", 0)
+    assert not dependent(m0, m1, env.succ)  # an under-estimate: the heuristic stays admissible
