@@ -6,7 +6,10 @@ median run time of the solved ones, next to the two reference C++ solvers'
 figures from ``reference.csv`` *as given* (another machine and day: compare counts,
 not times). ``--ablation`` re-runs CBS with each improvement switched off on a
 subset and reports solved counts and run-time ratios to the all-on run *measured
-in the same run*. ``--scale N`` adds ECBS rows with N agents. Seeds are explicit.
+in the same run*. ``--scale N`` adds ECBS rows with N agents. ``--cat`` runs CBS on the
+``--cat-agents`` instances twice, with the incremental conflict-avoidance table and with
+the table rebuilt at every node (the former implementation, kept as the baseline),
+and prints the CPU ratio measured in the same run. Seeds are explicit.
 
 Sets: ``obst204`` (libMultiRobotPlanning 32×32, 204 obstacles, 5 instances per
 count) and ``random`` (MovingAI random-32-32-10, the first N agents of
@@ -123,13 +126,15 @@ def random_instance(grid, agents: int, seed: int):
     return MapfInstance(grid, [grid.xy(int(v)) for v in starts], [grid.xy(int(v)) for v in goals])
 
 
-def run(inst, algo: str, limit: float, w: float, options: dict | None) -> dict[str, Any]:
-    from app.engine.mapf.solver import solve
+def run(inst, algo: str, limit: float, w: float, options: dict | None, *, incremental_cat: bool = True) -> dict[str, Any]:
+    from app.engine.mapf.solver import prepare
     from app.engine.mapf.validate import validate_paths
 
     cpu = time.process_time()
-    result = solve(inst.grid, inst.starts, inst.goals, algo=algo, w=w, time_limit_s=limit, options=options,
-                   names=inst.names)
+    started = time.perf_counter()
+    problem = prepare(inst.grid, inst.starts, inst.goals, names=inst.names)
+    result = problem.solve(algo=algo, w=w, time_limit_s=limit, options=options, incremental_cat=incremental_cat,
+                           started=started)
     cpu = time.process_time() - cpu
     valid = None
     if result.paths is not None:
@@ -194,10 +199,14 @@ def _floats(text: str, what: str) -> list[float]:
 @click.option("--ablation-sets", default="", help="Sets of the ablation (default: --sets).")
 @click.option("--ablation-limit", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True)
 @click.option("--scale", "scale_text", default="", help="ECBS rows at these agent counts (e.g. 100): random scen + 5 seeded obst204 instances.")
+@click.option("--cat", "cat_compare", is_flag=True,
+              help="Also compare the incremental conflict-avoidance table with rebuilding it at every node (CBS).")
+@click.option("--cat-agents", default="40,50", show_default=True, help="Agent counts of the --cat comparison.")
+@click.option("--cat-limit", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True)
 @click.option("--data", "data_dir", type=click.Path(file_okay=False), default=None, help="The shared data folder (holding mapf/).")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
 def command(sets, agents_text, limits_text, algos, w, ablation, ablation_agents, ablation_sets, ablation_limit, scale_text,
-            data_dir, fmt) -> None:
+            cat_compare, cat_agents, cat_limit, data_dir, fmt) -> None:
     """Solved counts within time limits per agent count, next to the reference C++ solvers."""
     data = Path(data_dir) if data_dir else default_data_dir()
     mapf_dir = data / "mapf"
@@ -217,10 +226,11 @@ def command(sets, agents_text, limits_text, algos, w, ablation, ablation_agents,
     limits = _floats(limits_text, "--limits")
     scale = _ints(scale_text, "--scale") if scale_text else []
     abl_counts = _ints(ablation_agents, "--ablation-agents") if ablation else []
+    cat_counts = _ints(cat_agents, "--cat-agents") if cat_compare else []
     reference = read_reference(mapf_dir)
     show = fmt == "table" and sys.stderr.isatty()
     top = limits[-1]
-    report: dict[str, Any] = {"limits_s": limits, "w": w, "rows": [], "ablation": [], "scale": [], "runs": []}
+    report: dict[str, Any] = {"limits_s": limits, "w": w, "rows": [], "ablation": [], "scale": [], "runs": [], "cat": []}
     started = time.perf_counter()
 
     for set_name in set_names:
@@ -303,11 +313,46 @@ def command(sets, agents_text, limits_text, algos, w, ablation, ablation_agents,
                 "expanded_ratio_to_all_on": nodes / max(base_nodes, 1),
             })
 
+    if cat_counts:
+        report["cat"] = _compare_cat(mapf_dir, set_names, cat_counts, cat_limit, w, show)
+
     report["elapsed_s"] = time.perf_counter() - started
     if fmt == "json":
         click.echo(json.dumps(report, indent=2))
         return
     _print_tables(report, limits, algo_names, w, ablation_limit)
+
+
+def _compare_cat(mapf_dir: Path, set_names: list[str], counts: list[int], limit: float, w: float,
+                 show: bool) -> list[dict[str, Any]]:
+    """Per set and agent count: CBS with the incremental CAT and with the rebuilt one, alternating
+    per instance, CPU seconds summed over the instances both solved (and node counts)."""
+    rows = []
+    for set_name in set_names:
+        for n in counts:
+            group = list(cases(mapf_dir, set_name, n))
+            if not group:
+                continue
+            pairs = []
+            for k, case in enumerate(group):
+                if show:
+                    click.echo(f"  cat {set_name} {n} {case.label} …", err=True)
+                order = (True, False) if k % 2 == 0 else (False, True)
+                out = {inc: run(case.inst, "cbs", limit, w, None, incremental_cat=inc) for inc in order}
+                pairs.append(out)
+            both = [p for p in pairs if p[True]["solved"] and p[False]["solved"]]
+            fast = sum(p[True]["cpu_s"] for p in both)
+            slow = sum(p[False]["cpu_s"] for p in both)
+            rows.append({
+                "set": set_name, "agents": n, "instances": len(group), "solved_incremental": sum(p[True]["solved"] for p in pairs),
+                "solved_rebuilt": sum(p[False]["solved"] for p in pairs), "common": len(both),
+                "expanded_incremental": sum(p[True]["expanded"] or 0 for p in both),
+                "expanded_rebuilt": sum(p[False]["expanded"] or 0 for p in both),
+                "cpu_incremental_s": fast, "cpu_rebuilt_s": slow,
+                "speedup": slow / fast if fast > 0 else None,
+                "same_costs": all(p[True]["sum_of_costs"] == p[False]["sum_of_costs"] for p in both),
+            })
+    return rows
 
 
 def _print_tables(report: dict, limits: list[float], algos: list[str], w: float, ablation_limit: float) -> None:
@@ -353,4 +398,14 @@ def _print_tables(report: dict, limits: list[float], algos: list[str], w: float,
         click.echo(_table(headers, [[a["configuration"], a["solved"], a["instances"], a["expanded_common"],
                                      a["expanded_ratio_to_all_on"], a["cpu_common_s"], a["cpu_ratio_to_all_on"]]
                                     for a in report["ablation"]]))
+    if report["cat"]:
+        click.echo("")
+        click.echo("Conflict-avoidance table: incremental against rebuilt at every node (CBS, this run; CPU seconds "
+                   "on the instances both solved)")
+        headers = ["set", "agents", "n", "solved inc", "solved rebuilt", "both", "HL inc", "HL rebuilt", "CPU s inc",
+                   "CPU s rebuilt", "rebuilt / inc", "same costs"]
+        click.echo(_table(headers, [[c["set"], c["agents"], c["instances"], c["solved_incremental"], c["solved_rebuilt"],
+                                     c["common"], c["expanded_incremental"], c["expanded_rebuilt"], c["cpu_incremental_s"],
+                                     c["cpu_rebuilt_s"], c["speedup"], "yes" if c["same_costs"] else "NO"]
+                                    for c in report["cat"]]))
     click.echo(f"(bench took {report['elapsed_s']:.0f} s)")

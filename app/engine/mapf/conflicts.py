@@ -82,11 +82,15 @@ def set_row(occ: np.ndarray, a: int, path: Sequence[int]) -> np.ndarray:
     return out
 
 
-def conflicts_of(occ: np.ndarray, lengths: Sequence[int], a: int, against: Iterable[int] | None = None) -> list[Conflict]:
-    """Every conflict between agent ``a`` and the agents in ``against`` (default: all others)."""
+def conflicts_of(occ: np.ndarray, lengths: Sequence[int], a: int, against: Iterable[int] | None = None, *,
+                 skip: Sequence[int] = ()) -> list[Conflict]:
+    """Every conflict between agent ``a`` and the agents in ``against`` (default: all others but ``skip``)."""
     if against is None:
-        rows = np.arange(occ.shape[0])
-        rows = rows[rows != a]
+        keep = np.ones(occ.shape[0], dtype=bool)
+        keep[a] = False
+        if skip:
+            keep[np.asarray(skip, dtype=np.int64)] = False
+        rows = np.nonzero(keep)[0]
     else:
         rows = np.fromiter((b for b in against if b != a), dtype=np.int64)
     if rows.size == 0:

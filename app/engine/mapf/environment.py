@@ -99,8 +99,8 @@ class Environment(ABC):
         return _conflicts.occupancy(paths)
 
     def conflicts_of(self, occ: np.ndarray, lengths: Sequence[int], agent: int,
-                     against: Iterable[int] | None = None) -> list[_conflicts.Conflict]:
-        return _conflicts.conflicts_of(occ, lengths, agent, against)
+                     against: Iterable[int] | None = None, *, skip: Sequence[int] = ()) -> list[_conflicts.Conflict]:
+        return _conflicts.conflicts_of(occ, lengths, agent, against, skip=skip)
 
 
 class GraphEnvironment(Environment):

@@ -240,8 +240,7 @@ class ConflictSearch:
             if cat is not None:
                 cat.set_row(a, path)
         t0 = time.perf_counter()
-        node = Node(None, (), paths, env.occupancy(paths))
-        node.lbs = lbs
+        node = Node(None, (), paths, env.occupancy(paths), lbs=lbs)
         node.set_conflicts(all_conflicts(node.occ, [len(p) for p in paths]))
         self.seconds["conflicts"] += time.perf_counter() - t0
         return node
@@ -275,7 +274,7 @@ class ConflictSearch:
         paths = list(parent.paths)
         lbs = list(parent.lbs)
         occ = parent.occ
-        child = Node(parent, new, paths, occ)
+        child = Node(parent, new, paths, occ, parent.g, lbs)
         try:
             for a in replan:
                 table = env.table(a, constraints_for(child, a))
@@ -301,10 +300,8 @@ class ConflictSearch:
         gone = set(replan)
         kept = [c for c in parent.conflicts if c.a1 not in gone and c.a2 not in gone]
         lengths = [len(p) for p in paths]
-        seen: set[int] = set()
-        for a in replan:
-            kept += env.conflicts_of(occ, lengths, a, [b for b in range(self.n) if b != a and b not in seen])
-            seen.add(a)
+        for k, a in enumerate(replan):
+            kept += env.conflicts_of(occ, lengths, a, skip=replan[:k])
         child.set_conflicts(kept)
         self.seconds["conflicts"] += time.perf_counter() - t0
         self._finish_child(parent, child, replan)

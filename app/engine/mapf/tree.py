@@ -42,15 +42,17 @@ class Node:
         "npairs", "mdds", "pair_w", "depth", "serial",
     )
 
-    def __init__(self, parent: Node | None, new: tuple[Constraint, ...], paths: list[tuple[int, ...]], occ: np.ndarray):
+    def __init__(self, parent: Node | None, new: tuple[Constraint, ...], paths: list[tuple[int, ...]], occ: np.ndarray,
+                 g: int | None = None, lbs: list[int] | None = None):
         self.parent = parent
         self.new = new
         self.paths = paths
         self.occ = occ
-        self.g = sum(len(p) - 1 for p in paths)
+        self.g = sum(len(p) - 1 for p in paths) if g is None else g
         self.h = 0
         self.h_done = False
-        self.lbs = [len(p) - 1 for p in paths]  # lower bounds on each agent's cost (ECBS); the costs in CBS
+        # lower bounds on each agent's cost (ECBS); the costs in CBS
+        self.lbs = [len(p) - 1 for p in paths] if lbs is None else lbs
         self.conflicts: list[Conflict] = []
         self.prio: dict[Conflict, int] = {}
         self.npairs = 0

@@ -185,11 +185,26 @@ def test_bench_prints_counts_next_to_the_reference(shared_data):
         (["--algos", "lacam"], "--algos"),
         (["--scale", "x"], "--scale"),
         (["--w", "0.9"], "--w"),
+        (["--cat", "--cat-agents", "x"], "--cat-agents"),
+        (["--cat", "--cat-limit", "0"], "--cat-limit"),
     ],
 )
 def test_bench_rejects_bad_options(shared_data, args, match):
     res = CliRunner().invoke(main, ["bench", "mapf", "--data", str(shared_data), *args])
     assert res.exit_code == 2 and match in res.output, res.output
+
+
+def test_bench_compares_the_incremental_conflict_avoidance_table_in_the_same_run(shared_data):
+    res = run("bench", "mapf", "--data", shared_data, "--sets", "obst204", "--agents", "10", "--limits", "2",
+              "--algos", "cbs", "--cat", "--cat-agents", "10", "--cat-limit", "5", "--format", "json")
+    assert res.exit_code == 0, res.output
+    cat = json.loads(res.output)["cat"][0]
+    assert cat["instances"] == cat["common"] == 5 and cat["same_costs"]
+    assert cat["expanded_incremental"] == cat["expanded_rebuilt"]  # the same search, only the table differs
+    assert cat["speedup"] > 0
+    res = run("bench", "mapf", "--data", shared_data, "--sets", "obst204", "--agents", "10", "--limits", "2",
+              "--algos", "cbs", "--cat", "--cat-agents", "10", "--cat-limit", "5")
+    assert "rebuilt / inc" in res.output
 
 
 def test_bench_open_map_sets_have_no_reference_columns(shared_data):
