@@ -64,7 +64,7 @@ from .constraints import EDGE, LENGTH_LE, NO_LIMIT, POSITIVE, RANGE, VERTEX, Con
 from .corridor import corridor_conflict
 from .environment import Environment, SubEnvironment
 from .heuristics import vertex_cover, weighted_vertex_cover
-from .highlevel import ConflictSearch, Planned, RootPaths, SearchOutcome
+from .highlevel import ConflictSearch, Planned, RootPaths
 from .lowlevel import Budget, SearchStopped
 from .mdd import Mdd
 from .selection import DEFAULT_RULE, RULES
@@ -80,8 +80,6 @@ from .tree import (
     classify,
     constraints_for,
 )
-
-__all__ = ["CBS", "CbsOptions", "SearchOutcome"]
 
 HEURISTICS = ("none", "cg", "dg", "wdg")
 RECTANGLE_PRIORITY = {2: CARDINAL, 1: SEMI_CARDINAL, 0: NON_CARDINAL}

@@ -60,16 +60,6 @@ class Environment(ABC):
         optimal (A*) when ``w`` is None, else within ``w`` of optimal (focal search)."""
 
     @abstractmethod
-    def plan(self, agent: int, table: ConstraintTable, cat: ConflictAvoidance | None, *,
-             budget: Budget | None = None, counter: list[int] | None = None) -> tuple[tuple[int, ...], int] | None:
-        """A cost-optimal path under ``table`` (fewest CAT conflicts among those), or ``None``."""
-
-    @abstractmethod
-    def plan_focal(self, agent: int, table: ConstraintTable, cat: ConflictAvoidance | None, w: float, *,
-                   budget: Budget | None = None, counter: list[int] | None = None) -> tuple[tuple[int, ...], int, int] | None:
-        """A path within ``w`` of optimal with few conflicts, with a lower bound: ``(path, conflicts, lb)``."""
-
-    @abstractmethod
     def mdd(self, agent: int, table: ConstraintTable, cost: int) -> Mdd:
         """The MDD of ``agent`` for its optimal ``cost`` under ``table``."""
 
@@ -176,13 +166,6 @@ class GraphEnvironment(Environment):
         return space_time_search(self.succ, self.h[agent], self.starts[agent], self.goals[agent], table, cat, w,
                                  budget=budget, counter=counter, landmarks=landmarks)
 
-    def plan(self, agent, table, cat, *, budget=None, counter=None):
-        out = self.search(agent, table, cat, None, budget=budget, counter=counter)
-        return None if out is None else out[:2]
-
-    def plan_focal(self, agent, table, cat, w, *, budget=None, counter=None):
-        return self.search(agent, table, cat, float(w), budget=budget, counter=counter)
-
     def mdd(self, agent: int, table: ConstraintTable, cost: int) -> Mdd:
         return build_mdd(self.succ, self.h[agent], self.starts[agent], self.goals[agent], table, cost)
 
@@ -265,12 +248,6 @@ class SubEnvironment(Environment):
 
     def search(self, agent, table, cat, w=None, *, budget=None, counter=None):
         return self.parent.search(self.agents[agent], table, cat, w, budget=budget, counter=counter)
-
-    def plan(self, agent, table, cat, *, budget=None, counter=None):
-        return self.parent.plan(self.agents[agent], table, cat, budget=budget, counter=counter)
-
-    def plan_focal(self, agent, table, cat, w, *, budget=None, counter=None):
-        return self.parent.plan_focal(self.agents[agent], table, cat, w, budget=budget, counter=counter)
 
     def mdd(self, agent: int, table: ConstraintTable, cost: int) -> Mdd:
         return self.parent.mdd(self.agents[agent], table, cost)

@@ -99,7 +99,7 @@ def test_astar_cost_matches_the_dynamic_program(seed):
     assert finish_ok(cons, 0, goal, len(path) - 1, 60)
     # focal search: within w of optimal, and its lower bound is a true lower bound
     for w in (1.0, 1.5):
-        fpath, _, lb = env.plan_focal(0, table, None, w)
+        fpath, _, lb = env.search(0, table, None, w)
         assert lb <= best <= len(fpath) - 1 <= w * lb + 1e-9
 
 
@@ -149,7 +149,7 @@ def test_impossible_constraints_end_with_none_not_a_hang():
     # the goal's only neighbour is closed for ever from t = 1 (another agent's goal)
     table = build_table(grid.size, 0, 3, [(LENGTH_LE, 1, 2, -1, 1)])
     assert space_time_astar(env.succ, env.h[0], 0, 3, table) is None
-    assert env.plan_focal(0, table, None, 1.5) is None
+    assert env.search(0, table, None, 1.5) is None
     # length at most 2 but the goal is 3 away
     assert space_time_astar(env.succ, env.h[0], 0, 3, build_table(grid.size, 0, 3, [(LENGTH_LE, 0, 3, -1, 2)])) is None
 
