@@ -18,7 +18,8 @@ behaviour, kept as the baseline of ``hvbta bench mapf --cat``).
 
 *Representation.* Up to ``DENSE_CAT_LIMIT`` time-cells a flat ``bytearray`` indexed
 ``t * size + v`` (counts capped by the byte: more than 255 agents on one cell at one
-time is not represented), beyond it a dict of the occupied keys. Moves are counted
+time is not represented), beyond it (or with too few rows to fill it) a
+``defaultdict(int)`` of the occupied keys. Moves are counted
 in a dict keyed ``(t * size + v) * size + u``: moving ``v → u`` from ``t`` to ``t + 1`` swaps
 with an agent that moves ``u → v`` then.
 """
@@ -26,20 +27,21 @@ with an agent that moves ``u → v`` then.
 from __future__ import annotations
 
 from bisect import bisect_right
+from collections import defaultdict
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 
-DENSE_CAT_LIMIT = 2_000_000  # time steps × cells up to which the counts are a flat byte table
+DENSE_CAT_LIMIT = 64_000_000  # time steps × cells (bytes) up to which the counts are a flat byte table
 
 
-class SparseCounts(dict):
-    """Counts of the occupied keys; a missing key counts 0 (and is not inserted)."""
-
-    def __missing__(self, key: int) -> int:
-        return 0
+def sparse_counts(items=()) -> defaultdict:
+    """Counts of the occupied keys. A missing key reads 0 and is inserted (a C-speed lookup from
+    then on, where a ``__missing__`` method would run Python code on every miss of the low
+    level); :meth:`AvoidanceTable.avoiding` drops the zeros when they pile up."""
+    return defaultdict(int, items)
 
 
 @dataclass(slots=True)
@@ -84,7 +86,7 @@ class AvoidanceTable:
         self.horizon = 0
         self.capacity = 0  # time steps the dense buffer holds
         self.dense = self._wants_dense(0, 0)
-        self.counts: bytearray | SparseCounts = bytearray() if self.dense else SparseCounts()
+        self.counts: bytearray | defaultdict = bytearray() if self.dense else sparse_counts()
         self.final = bytearray(size)
         self.moves: dict[int, int] = {}
         self.rebuilds = 0
@@ -136,6 +138,8 @@ class AvoidanceTable:
             if path is not None:
                 self._count_row(path, self.horizon, 1)
                 self._count_moves(self.move_keys[agent], 1)
+            if not self.dense and len(self.counts) > 4 * sum(self.length_count.values()) * self.horizon + 65536:
+                self.counts = sparse_counts((k, v) for k, v in self.counts.items() if v)
 
     # ------------------------------------------------------------------ internals
 
@@ -294,7 +298,7 @@ class AvoidanceTable:
             self._count_moves(self.move_keys[a], 1)
         self.dense = self._wants_dense(h, len(present) if rows is None else rows)
         if not present or h == 0:
-            self.counts, self.capacity = (bytearray(), 0) if self.dense else (SparseCounts(), 0)
+            self.counts, self.capacity = (bytearray(), 0) if self.dense else (sparse_counts(), 0)
             return
         occ = np.empty((len(present), h), dtype=np.int64)
         for k, a in enumerate(present):
@@ -309,5 +313,5 @@ class AvoidanceTable:
             self.capacity = cap
         else:
             values, counts = np.unique(keys, return_counts=True)
-            self.counts = SparseCounts(zip(values.tolist(), counts.tolist()))
+            self.counts = sparse_counts(zip(values.tolist(), counts.tolist()))
             self.capacity = 0

@@ -192,8 +192,9 @@ def space_time_search(
             if old < 0:
                 if ~old <= t:
                     continue  # expanded already, at this time or earlier
-            elif old != ((t << CONFLICT_BITS) | (c if c < CONFLICT_CAP else CONFLICT_CAP)):
-                continue  # superseded by a better entry
+            elif focal and old != ((t << CONFLICT_BITS) | (c if c < CONFLICT_CAP else CONFLICT_CAP)):
+                continue  # superseded (focal only: in A* an entry popped before a better one is
+                # expanded once more than needed, and the better one, earlier, re-opens the state)
             best[s] = ~t
             if s >= terminal:
                 return _reconstruct(parent, s - terminal, size), c, _bound(focal, t, fcount)

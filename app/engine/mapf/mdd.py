@@ -102,23 +102,23 @@ def build_mdd(
     return Mdd(cost, levels, singles, table)
 
 
-DEPENDENCY_PAIR_LIMIT = 50_000  # pairs of cells in one level of the merged MDD before giving up (see dependent)
+DEPENDENCY_PAIR_LIMIT = 4096  # pairs of cells to start from, and states per meeting level, before giving up
 
 
 def dependent(m1: Mdd, m2: Mdd, succ: Sequence[Sequence[int]]) -> bool:
     """Whether two agents cannot both follow cost-optimal paths without a conflict.
 
-    Merges the two MDDs level by level into pairs of cells (no vertex conflict, no
-    swap), each agent staying on its goal after its own cost; the agents are
-    *dependent* (Li et al., IJCAI 2019, DG) when no pair survives to the last level.
-
-    Only the levels where the two MDDs can meet are merged: before the first level
-    that shares a cell (or allows a swap) every pair of cells is reachable without a
-    conflict (each MDD cell lies on an optimal path), after the last one every
-    surviving pair goes on to the goals. A merged level of more than
-    ``DEPENDENCY_PAIR_LIMIT`` pairs answers "independent": an under-estimate, so the
-    DG/WDG heuristic stays admissible (wide MDDs of long paths on open maps are
-    rarely dependent anyway). O(Σ_t |pairs_t| · degree²) over the meeting levels.
+    Searches the merged MDD (pairs of cells, no vertex conflict, no swap, each agent
+    staying on its goal after its own cost); the agents are *dependent* (Li et al.,
+    IJCAI 2019, DG) when no pair gets through. Only the levels where the two MDDs can
+    meet are searched: before the first level that shares a cell (or allows a swap)
+    every pair of cells is reachable without a conflict (each MDD cell lies on an
+    optimal path), after the last one every surviving pair goes on to the goals. The
+    search is depth-first, so an independent pair (the usual answer) is settled by
+    one pair of paths. More than ``DEPENDENCY_PAIR_LIMIT`` starting pairs, or states
+    per meeting level, answers "independent": an under-estimate, so the DG/WDG
+    heuristic stays admissible (wide MDDs of long paths on open maps are rarely
+    dependent anyway).
     """
     size = len(succ)
     depth = max(m1.cost, m2.cost)
@@ -134,32 +134,32 @@ def dependent(m1: Mdd, m2: Mdd, succ: Sequence[Sequence[int]]) -> bool:
     if len(before1) * len(before2) > DEPENDENCY_PAIR_LIMIT:
         return False
     e1, e2 = m1.table.edge, m2.table.edge
-    frontier = {(a, b) for a in before1 for b in before2}
-    for t in range(first, last + 1):
-        l1, l2 = m1.cells_at(t), m2.cells_at(t)
-        nxt: set[tuple[int, int]] = set()
-        base = t * size
-        moves1: dict[int, list[int]] = {}
-        moves2: dict[int, list[int]] = {}
-        for a, b in frontier:
-            s1 = moves1.get(a)
-            if s1 is None:
-                s1 = moves1[a] = [u for u in succ[a] if u in l1 and not (e1 and u != a and (base + a) * size + u in e1)]
-            if not s1:
-                continue
-            s2 = moves2.get(b)
-            if s2 is None:
-                s2 = moves2[b] = [u for u in succ[b] if u in l2 and not (e2 and u != b and (base + b) * size + u in e2)]
-            for u in s1:
-                for v in s2:
-                    if u != v and not (u == b and v == a):
-                        nxt.add((u, v))
-        if not nxt:
-            return True
-        if len(nxt) > DEPENDENCY_PAIR_LIMIT:
+    moves1: dict[tuple[int, int], list[int]] = {}
+    moves2: dict[tuple[int, int], list[int]] = {}
+
+    def step(m: Mdd, edges: set[int], cache: dict, v: int, t: int) -> list[int]:
+        out = cache.get((v, t))
+        if out is None:
+            here, base = m.cells_at(t), t * size
+            out = cache[(v, t)] = [u for u in succ[v] if u in here and not (edges and u != v and (base + v) * size + u in edges)]
+        return out
+
+    budget = DEPENDENCY_PAIR_LIMIT * (last - first + 1)
+    seen: set[tuple[int, int, int]] = set()
+    stack = [(first - 1, a, b) for a in before1 for b in before2]
+    while stack:
+        t, a, b = stack.pop()
+        if t == last:
+            return False  # a conflict-free pair of paths through every meeting level
+        nt = t + 1
+        for u in step(m1, e1, moves1, a, nt):
+            for v in step(m2, e2, moves2, b, nt):
+                if u != v and not (u == b and v == a) and (nt, u, v) not in seen:
+                    seen.add((nt, u, v))
+                    stack.append((nt, u, v))
+        if len(seen) > budget:
             return False
-        frontier = nxt
-    return False
+    return True
 
 
 def replan_in_mdd(
