@@ -126,7 +126,8 @@ def random_instance(grid, agents: int, seed: int):
     return MapfInstance(grid, [grid.xy(int(v)) for v in starts], [grid.xy(int(v)) for v in goals])
 
 
-def run(inst, algo: str, limit: float, w: float, options: dict | None, *, incremental_cat: bool = True) -> dict[str, Any]:
+def run(inst, algo: str, limit: float, w: float, options: dict | None, *,
+        incremental_cat: bool = True) -> dict[str, Any]:
     from app.engine.mapf.solver import prepare
     from app.engine.mapf.validate import validate_paths
 
@@ -230,7 +231,8 @@ def command(sets, agents_text, limits_text, algos, w, ablation, ablation_agents,
     reference = read_reference(mapf_dir)
     show = fmt == "table" and sys.stderr.isatty()
     top = limits[-1]
-    report: dict[str, Any] = {"limits_s": limits, "w": w, "rows": [], "ablation": [], "scale": [], "runs": [], "cat": []}
+    report: dict[str, Any] = {"limits_s": limits, "w": w, "rows": [], "ablation": [], "scale": [], "runs": [],
+                              "cat": []}
     started = time.perf_counter()
 
     for set_name in set_names:
@@ -344,7 +346,8 @@ def _compare_cat(mapf_dir: Path, set_names: list[str], counts: list[int], limit:
             fast = sum(p[True]["cpu_s"] for p in both)
             slow = sum(p[False]["cpu_s"] for p in both)
             rows.append({
-                "set": set_name, "agents": n, "instances": len(group), "solved_incremental": sum(p[True]["solved"] for p in pairs),
+                "set": set_name, "agents": n, "instances": len(group),
+                "solved_incremental": sum(p[True]["solved"] for p in pairs),
                 "solved_rebuilt": sum(p[False]["solved"] for p in pairs), "common": len(both),
                 "expanded_incremental": sum(p[True]["expanded"] or 0 for p in both),
                 "expanded_rebuilt": sum(p[False]["expanded"] or 0 for p in both),
