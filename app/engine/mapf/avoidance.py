@@ -50,9 +50,8 @@ class ConflictAvoidance:
 
     ``occ[t * size + v]``: other agents on ``v`` at ``t`` (``t < horizon``); ``final[v]``: 1 where
     another agent stays for ever (read for ``t ≥ horizon``); ``moves``: keys of moves that
-    swap with another agent; ``goal_times``: sorted times (with repetition) at which
-    another agent is on this agent's goal; ``own_moves``: keys in ``moves`` that are the
-    agent's own (empty when the table already left them out).
+    swap with another agent (the agent's own moves left out); ``goal_times``: sorted times
+    (with repetition) at which another agent is on this agent's goal.
     """
 
     horizon: int
@@ -60,7 +59,6 @@ class ConflictAvoidance:
     final: bytes | bytearray
     moves: set[int] | dict = field(default_factory=set)
     goal_times: list[int] = field(default_factory=list)
-    own_moves: frozenset[int] = frozenset()
 
     def conflicts_after(self, t: int) -> int:
         """How many times another agent is on the goal after ``t`` (finishing at ``t`` meets them)."""

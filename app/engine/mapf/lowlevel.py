@@ -119,10 +119,8 @@ def space_time_search(
     ctime = table.horizon
     if cat is not None:
         occ, chor, final, moves, gtimes = cat.occ, cat.horizon, cat.final, cat.moves, cat.goal_times
-        own_moves = cat.own_moves
     else:
-        occ, chor, final, moves, gtimes = b"", 0, b"", set(), []
-        own_moves = frozenset()
+        occ, chor, final, moves, gtimes = b"", 0, b"", {}, []
     use_cat = cat is not None
     focal = w is not None
     tm = max(ctime, chor) + 1
@@ -261,7 +259,7 @@ def space_time_search(
                 if use_cat:
                     if counted:
                         nc = c + occ[nbase + u]
-                        if mkey >= 0 and u != v and mkey + u in moves and mkey + u not in own_moves:
+                        if mkey >= 0 and u != v and mkey + u in moves:
                             nc += 1
                     else:
                         nc = c + final[u]

@@ -211,7 +211,7 @@ def replan_in_mdd(
             bad_move = (t, u, v)
     old_edges = mdd.table.edge
     if cat is not None:
-        occ, chor, final, moves, own_moves = cat.occ, cat.horizon, cat.final, cat.moves, cat.own_moves
+        occ, chor, final, moves = cat.occ, cat.horizon, cat.final, cat.moves
     # forward: best[cell] = (conflicts, parent cell) per level
     best: list[dict[int, tuple[int, int]]] = [{} for _ in range(cost + 1)]
     for s in levels[0]:
@@ -238,7 +238,7 @@ def replan_in_mdd(
                         c += occ[base + v]
                         if u != v and moves:
                             mk = ((t - 1) * size + u) * size + v
-                            if mk in moves and mk not in own_moves:
+                            if mk in moves:
                                 c += 1
                     else:
                         c += final[v]

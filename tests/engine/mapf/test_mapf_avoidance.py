@@ -45,7 +45,7 @@ def check(table, paths, goals, size):
         with table.avoiding(a) as cat:
             assert cat.horizon == horizon
             assert [cat.occ[k] for k in range(horizon * size)] == counts.tolist()
-            assert {k for k, c in cat.moves.items() if c > 0 and k not in cat.own_moves} == set(moves)
+            assert {k for k, c in cat.moves.items() if c > 0} == set(moves)
             assert [cat.final[v] for v in range(size)] == final.tolist()
             assert cat.goal_times == times
     # lending the table changed nothing
