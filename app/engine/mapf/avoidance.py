@@ -26,7 +26,6 @@ with an agent that moves ``u → v`` then.
 
 from __future__ import annotations
 
-from bisect import bisect_right
 from collections import defaultdict
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -57,12 +56,8 @@ class ConflictAvoidance:
     horizon: int
     occ: bytes | bytearray | dict
     final: bytes | bytearray
-    moves: set[int] | dict = field(default_factory=set)
+    moves: dict[int, int] = field(default_factory=dict)
     goal_times: list[int] = field(default_factory=list)
-
-    def conflicts_after(self, t: int) -> int:
-        """How many times another agent is on the goal after ``t`` (finishing at ``t`` meets them)."""
-        return len(self.goal_times) - bisect_right(self.goal_times, t) if self.goal_times else 0
 
 
 class AvoidanceTable:
