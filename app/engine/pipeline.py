@@ -106,7 +106,9 @@ class PlanOptions(AssignOptions):
                                    "remains); the round's bound says what its paths guarantee.")
     cbs_time_share: float = Field(0.5, gt=0, le=1, allow_inf_nan=False,
                                   description="With the fallback on: the share of the round's part of the remaining "
-                                  "time (what remains ÷ the rounds left) its CBS may use before ECBS.")
+                                  "time (what remains ÷ the rounds left) its CBS may use before ECBS; continuous, "
+                                  "joint coordination: the share of an event's part (what remains ÷ the tasks left) "
+                                  "the joint search may use before the prioritized fallback.")
     llm: bool = Field(True, description="Use the LLM stage and the adjudicator when they are configured; "
                       "false: never (undetermined cells keep the flagged fallback).")
     explain_cells: bool = Field(True, description="Include the per-cell explanations in the result's suitability section.")
@@ -388,7 +390,8 @@ def run_plan(
 
         plan = plan_continuous_paths(
             scenario, grid, result, coordination=options.coordination, joint_max_robots=options.joint_max_robots,
-            planner=options.planner, w=options.w, fallback=options.fallback_to_ecbs, time_limit_s=options.time_limit_s,
+            planner=options.planner, w=options.w, fallback=options.fallback_to_ecbs, joint_share=options.cbs_time_share,
+            time_limit_s=options.time_limit_s,
             cancel=cancel, progress=on_events if progress is not None else None)
         problem = result.problem
     else:

@@ -109,8 +109,9 @@ def test_a_failed_plan_exits_1_with_the_document_and_the_reason(runner, tmp_path
     assert "plan failed: round 0: no collision-free paths" in out.stderr
     out = runner.invoke(main, ["plan", str(path), "--time-limit", "0.2", "--format", "table", "--schedule", "rounds"])
     assert out.exit_code == 1 and out.stdout.startswith("Plan FAILED: round 0")
-    # the continuous schedule sees at once that B cannot make way in the dead end
-    out = runner.invoke(main, ["plan", str(path)])
+    # the continuous schedule: the joint search gives up within its share, the prioritized
+    # fallback sees that B cannot make way in the dead end
+    out = runner.invoke(main, ["plan", str(path), "--time-limit", "1"])
     assert out.exit_code == 1
     doc = json.loads(out.stdout)
     assert doc["status"] == "failed" and doc["error"]["kind"] == "stuck" and doc["error"]["robot"] == "B"

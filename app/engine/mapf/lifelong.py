@@ -163,7 +163,7 @@ class _Lifelong:
 
     def __init__(self, grid: Grid, names: Sequence[str], starts: Sequence[Cell], agents: Sequence[int],
                  visits: dict[int, list[Visit]], *, mode: str, deadline: float, cancel: Callable[[], bool] | None,
-                 clock: Callable[[], float], joint: Callable[..., Any] | None):
+                 clock: Callable[[], float], joint: Callable[..., Any] | None, joint_share: float = 0.5):
         self.grid = grid
         self.names = list(names)
         self.agents = list(agents)
@@ -173,6 +173,7 @@ class _Lifelong:
         self.cancel = cancel
         self.clock = clock
         self.joint = joint
+        self.joint_share = joint_share  # of an event's part of the remaining time (the rest: the fallback)
         self.neighbors = grid.neighbors
         self.cid = {r: grid.cell_id(starts[r]) for r in range(len(starts))}
         self.path: dict[int, list[int]] = {r: [self.cid[r]] for r in self.agents}
@@ -205,7 +206,6 @@ class _Lifelong:
         for v in tasks:
             c = grid.cell_id(v.cell)
             self.pending_cells[c] = self.pending_cells.get(c, 0) + 1
-        self.h: dict[int, np.ndarray] = {}
         self.executed: list[Executed] = []
         self.events: list[EventRecord] = []
         self.queue: list[tuple[int, int, int]] = []  # (priority, sequence, robot) to re-plan at this event
@@ -227,10 +227,8 @@ class _Lifelong:
         return line[t] if t < len(line) else line[-1]
 
     def heuristic(self, goal: int) -> np.ndarray:
-        h = self.h.get(goal)
-        if h is None:
-            h = self.h[goal] = self.grid.distances_from(goal)
-        return h
+        """Exact distances to ``goal`` (the grid's memo: one search per cell for the whole plan)."""
+        return self.grid.distances_to(goal)
 
     def check(self, t: int) -> None:
         if self.cancel is not None and self.cancel():
@@ -508,7 +506,7 @@ class _Lifelong:
             v = self.visit(r)
             holds.append(max(0, s + v.duration - t) if s is not None and s <= t and v is not None else 0)
         events_left = max(self.total_tasks - len(self.task_end), 1)
-        share = max(self.deadline - self.clock(), 0.0) / events_left
+        share = self.joint_share * max(self.deadline - self.clock(), 0.0) / events_left
         result = self.joint(starts, goals, holds, [self.names[r] for r in self.agents], share, self.cancel)
         record.expanded += int(result.get("expanded", 0))
         paths = result.get("paths")
@@ -659,7 +657,7 @@ class _Lifelong:
 
 def plan_lifelong(grid: Grid, names: Sequence[str], starts: Sequence[Cell], agents: Sequence[int],
                   visits: dict[int, list[Visit]], *, mode: str = "auto", joint_max_agents: int = 50,
-                  joint: Callable[..., Any] | None = None, time_limit_s: float = 60.0,
+                  joint: Callable[..., Any] | None = None, joint_share: float = 0.5, time_limit_s: float = 60.0,
                   cancel: Callable[[], bool] | None = None, progress: Callable[[dict[str, Any]], None] | None = None,
                   clock: Callable[[], float] = time.perf_counter) -> LifelongPlan:
     """Paths for every robot's visits (see the module docstring).
@@ -668,7 +666,9 @@ def plan_lifelong(grid: Grid, names: Sequence[str], starts: Sequence[Cell], agen
     stand still on cells the caller blocked in ``grid``); ``visits[r]`` robot r's goals in
     order. ``joint(starts, goals, holds, names, time_limit_s, cancel) -> {"paths": [[(x, y), …]
     per agent] or None, "algo", "expanded", "message"}`` is the joint planner (the caller wires
-    CBS/ECBS in); without it every event is prioritized. Never raises for a plan that cannot
+    CBS/ECBS in); without it every event is prioritized. An event's part of the time is what
+    remains ÷ the tasks left; the joint planner may use ``joint_share`` of it, the rest is the
+    fallback's and the later events'. Never raises for a plan that cannot
     be carried out: the result carries a :class:`LifelongFailure`.
     """
     if mode not in MODES:
@@ -680,7 +680,7 @@ def plan_lifelong(grid: Grid, names: Sequence[str], starts: Sequence[Cell], agen
         raise ValueError("mode: joint needs a joint planner")
     t_start = clock()
     state = _Lifelong(grid, names, starts, agents, visits, mode=chosen, deadline=t_start + time_limit_s, cancel=cancel,
-                      clock=clock, joint=joint)
+                      clock=clock, joint=joint, joint_share=joint_share)
     failure = None
     try:
         state.run(progress)

@@ -102,41 +102,64 @@ def build_mdd(
     return Mdd(cost, levels, singles, table)
 
 
+DEPENDENCY_PAIR_LIMIT = 4096  # pairs of cells to start from, and states per meeting level, before giving up
+
+
 def dependent(m1: Mdd, m2: Mdd, succ: Sequence[Sequence[int]]) -> bool:
     """Whether two agents cannot both follow cost-optimal paths without a conflict.
 
-    Merges the two MDDs level by level into pairs of cells (no vertex conflict, no
-    swap), each agent staying on its goal after its own cost; the agents are
-    *dependent* (Li et al., IJCAI 2019, DG) when no pair survives to the last level.
-    O(Σ_t |pairs_t| · degree²).
+    Searches the merged MDD (pairs of cells, no vertex conflict, no swap, each agent
+    staying on its goal after its own cost); the agents are *dependent* (Li et al.,
+    IJCAI 2019, DG) when no pair gets through. Only the levels where the two MDDs can
+    meet are searched: before the first level that shares a cell (or allows a swap)
+    every pair of cells is reachable without a conflict (each MDD cell lies on an
+    optimal path), after the last one every surviving pair goes on to the goals. The
+    search is depth-first, so an independent pair (the usual answer) is settled by
+    one pair of paths. More than ``DEPENDENCY_PAIR_LIMIT`` starting pairs, or states
+    per meeting level, answers "independent": an under-estimate, so the DG/WDG
+    heuristic stays admissible (wide MDDs of long paths on open maps are rarely
+    dependent anyway).
     """
     size = len(succ)
     depth = max(m1.cost, m2.cost)
+    meet = [t for t in range(depth + 1) if not m1.cells_at(t).isdisjoint(m2.cells_at(t))
+            or (t > 0 and not m1.cells_at(t - 1).isdisjoint(m2.cells_at(t))
+                and not m2.cells_at(t - 1).isdisjoint(m1.cells_at(t)))]
+    if not meet:
+        return False
+    first, last = meet[0], meet[-1]
+    if first == 0:
+        return True  # both start on one cell: cannot happen for distinct starts
+    before1, before2 = m1.cells_at(first - 1), m2.cells_at(first - 1)
+    if len(before1) * len(before2) > DEPENDENCY_PAIR_LIMIT:
+        return False
     e1, e2 = m1.table.edge, m2.table.edge
-    frontier = {(next(iter(m1.levels[0])), next(iter(m2.levels[0])))}
-    for t in range(1, depth + 1):
-        l1, l2 = m1.cells_at(t), m2.cells_at(t)
-        nxt: set[tuple[int, int]] = set()
-        base = t * size
-        moves1: dict[int, list[int]] = {}
-        moves2: dict[int, list[int]] = {}
-        for a, b in frontier:
-            s1 = moves1.get(a)
-            if s1 is None:
-                s1 = moves1[a] = [u for u in succ[a] if u in l1 and not (e1 and u != a and (base + a) * size + u in e1)]
-            if not s1:
-                continue
-            s2 = moves2.get(b)
-            if s2 is None:
-                s2 = moves2[b] = [u for u in succ[b] if u in l2 and not (e2 and u != b and (base + b) * size + u in e2)]
-            for u in s1:
-                for v in s2:
-                    if u != v and not (u == b and v == a):
-                        nxt.add((u, v))
-        if not nxt:
-            return True
-        frontier = nxt
-    return False
+    moves1: dict[tuple[int, int], list[int]] = {}
+    moves2: dict[tuple[int, int], list[int]] = {}
+
+    def step(m: Mdd, edges: set[int], cache: dict, v: int, t: int) -> list[int]:
+        out = cache.get((v, t))
+        if out is None:
+            here, base = m.cells_at(t), t * size
+            out = cache[(v, t)] = [u for u in succ[v] if u in here and not (edges and u != v and (base + v) * size + u in edges)]
+        return out
+
+    budget = DEPENDENCY_PAIR_LIMIT * (last - first + 1)
+    seen: set[tuple[int, int, int]] = set()
+    stack = [(first - 1, a, b) for a in before1 for b in before2]
+    while stack:
+        t, a, b = stack.pop()
+        if t == last:
+            return False  # a conflict-free pair of paths through every meeting level
+        nt = t + 1
+        for u in step(m1, e1, moves1, a, nt):
+            for v in step(m2, e2, moves2, b, nt):
+                if u != v and not (u == b and v == a) and (nt, u, v) not in seen:
+                    seen.add((nt, u, v))
+                    stack.append((nt, u, v))
+        if len(seen) > budget:
+            return False
+    return True
 
 
 def replan_in_mdd(
@@ -188,7 +211,7 @@ def replan_in_mdd(
             bad_move = (t, u, v)
     old_edges = mdd.table.edge
     if cat is not None:
-        occ, chor, final, moves, own_moves = cat.occ, cat.horizon, cat.final, cat.moves, cat.own_moves
+        occ, chor, final, moves = cat.occ, cat.horizon, cat.final, cat.moves
     # forward: best[cell] = (conflicts, parent cell) per level
     best: list[dict[int, tuple[int, int]]] = [{} for _ in range(cost + 1)]
     for s in levels[0]:
@@ -215,7 +238,7 @@ def replan_in_mdd(
                         c += occ[base + v]
                         if u != v and moves:
                             mk = ((t - 1) * size + u) * size + v
-                            if mk in moves and mk not in own_moves:
+                            if mk in moves:
                                 c += 1
                     else:
                         c += final[v]

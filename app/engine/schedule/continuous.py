@@ -28,7 +28,7 @@ from ..assignment import Adjudicator, Participants, participants
 from ..mapf.grid import Grid
 from ..mapf.instance import MapfInputError
 from ..mapf.lifelong import LifelongPlan, Visit, plan_lifelong
-from ..mapf.solver import solve
+from ..mapf.solver import prepare
 from ..profiles import Scenario
 from ..suitability import SuitabilityMatrix
 from ..voting import VotingParams
@@ -167,16 +167,16 @@ def joint_planner(grid: Grid, *, planner: str, w: float, fallback: bool,
         end = clock() + max(share_s, 1e-3)
         expanded = 0
         tried = []
-        for n, (algo, weight) in enumerate(ladder):
+        try:
+            problem = prepare(grid, starts, goals, names=list(names), holds=list(holds))
+        except MapfInputError as exc:  # cannot happen for the event's goal table; never hide it
+            return {"paths": None, "message": f"the joint planner cannot take this event: {exc}"}
+        for n, (algo, weight) in enumerate(ladder):  # one prepared problem: the root paths are shared
             left = end - clock()
             if left <= 0:
                 break
             limit = left if n == len(ladder) - 1 else max(left / 2, 1e-3)
-            try:
-                result = solve(grid, starts, goals, algo=algo, w=weight, time_limit_s=limit, cancel=cancel,
-                               names=list(names), holds=list(holds))
-            except (MapfInputError, TypeError) as exc:
-                return {"paths": None, "message": f"the joint planner cannot take this event: {exc}"}
+            result = problem.solve(algo=algo, w=weight, time_limit_s=limit, cancel=cancel)
             expanded += int(result.stats.get("high_level_expanded") or 0)
             tried.append(f"{algo}{'' if algo == 'cbs' else f'({weight:g})'} {result.status}")
             if result.solved and result.paths is not None:
@@ -192,7 +192,7 @@ def joint_planner(grid: Grid, *, planner: str, w: float, fallback: bool,
 
 def plan_continuous_paths(scenario: Scenario, grid: Grid, assigned: ContinuousAssignment, *, coordination: str = "auto",
                           joint_max_robots: int = 50, planner: str = "cbs", w: float = 1.2, fallback: bool = True,
-                          time_limit_s: float = 60.0, cancel: Callable[[], bool] | None = None,
+                          joint_share: float = 0.5, time_limit_s: float = 60.0, cancel: Callable[[], bool] | None = None,
                           progress: Callable[[dict[str, Any]], None] | None = None) -> ContinuousPaths:
     """The path stage of a continuous plan (see the module docstring)."""
     robots, tasks = scenario.robots, scenario.tasks
@@ -207,7 +207,8 @@ def plan_continuous_paths(scenario: Scenario, grid: Grid, assigned: ContinuousAs
     agents = [i for i, r in enumerate(robots) if r.status == "available"]
     joint = joint_planner(grid, planner=planner, w=w, fallback=fallback)
     lp = plan_lifelong(grid, [r.name for r in robots], [tuple(r.start) for r in robots], agents, visits,
-                       mode=coordination, joint_max_agents=joint_max_robots, joint=joint, time_limit_s=time_limit_s,
+                       mode=coordination, joint_max_agents=joint_max_robots, joint=joint, joint_share=joint_share,
+                       time_limit_s=time_limit_s,
                        cancel=cancel, progress=progress)
     index_of = {t.name: j for j, t in enumerate(tasks)}
     schedule = [ScheduledTask(e.task, robots[e.robot].name, None, e.start, e.end, e.cell, e.arrival, e.release,
