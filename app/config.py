@@ -7,6 +7,7 @@ call ``get_settings.cache_clear()`` after changing the environment.
 
 from __future__ import annotations
 
+import re
 from functools import lru_cache
 from pathlib import Path
 from typing import Literal
@@ -131,6 +132,18 @@ class Settings(BaseSettings):
     viewer_host: str = Field("127.0.0.1", description="Address of the viser viewer.")
     viewer_port: int = Field(8080, ge=0, le=65535, description="Port of the viser viewer (0: any free port).")
     viewer_poll_seconds: float = Field(2.0, gt=0, le=3600, description="How often the viewer looks for new plans.")
+    viewer_url: str = Field("", description="The viewer's address as browsers reach it (behind a proxy: its public URL); "
+                            "empty: http://HVBTA_VIEWER_HOST:HVBTA_VIEWER_PORT/. The viewer accepts its host name.")
+
+    @property
+    def effective_viewer_url(self) -> str | None:
+        """The viewer's URL for links (None: a free port that only the viewer knows)."""
+        if self.viewer_url:
+            return self.viewer_url.rstrip("/") + "/"
+        if self.viewer_port == 0:
+            return None
+        host = f"[{self.viewer_host}]" if ":" in self.viewer_host else self.viewer_host
+        return f"http://{host}:{self.viewer_port}/"
 
     # logging
     log_level: str = Field("INFO", description="Log level.")
@@ -151,6 +164,14 @@ class Settings(BaseSettings):
         value = value.strip()
         if value and not value.startswith(("redis://", "rediss://", "unix://")):
             raise ValueError("must be empty (huey on SQLite in the data directory) or a redis://, rediss:// or unix:// URL")
+        return value
+
+    @field_validator("viewer_url")
+    @classmethod
+    def _viewer_url(cls, value: str) -> str:
+        value = value.strip()
+        if value and not re.fullmatch(r"https?://[^/?#\s]+(/[^?#\s]*)?", value):
+            raise ValueError("must be empty or an http:// or https:// URL without a query")
         return value
 
     @field_validator("queue_name")

@@ -27,12 +27,12 @@ from app.api import openapi as openapi_document
 from app.api.cache import PageCache
 from app.api.fastread import FastPages, HeadReader, KeyCache
 from app.api.middleware import BodySizeLimit, Idempotency
-from app.api.routes import health, keys, plans, robots, sites, tasks
+from app.api.routes import dashboard, health, keys, plans, robots, sites, tasks, viewer
 from app.config import Settings, get_settings
 from app.db import engine_from_settings
 
 API_PREFIX = "/v1"
-ROUTERS = (health.router, sites.router, robots.router, tasks.router, plans.router, keys.router)
+ROUTERS = (health.router, sites.router, robots.router, tasks.router, plans.router, keys.router, dashboard.router, viewer.router)
 """Included under ``/v1`` in this order; a new resource adds its router here (before the
 static files, which are mounted last at ``/`` and would shadow a router added later)."""
 log = logging.getLogger("hvbta.api")

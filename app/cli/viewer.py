@@ -1,7 +1,8 @@
 """``hvbta viewer``: the 3D plan viewer (viser) on the sites and plans in the database.
 
 Reads with a read-only connection (it never changes data), so it runs beside any number
-of API and worker processes; new succeeded plans appear within
+of API and worker processes; a browser tab shows the sites of the API key whose dashboard
+link opened it (:mod:`app.viewer.door`); new succeeded plans appear within
 ``HVBTA_VIEWER_POLL_SECONDS``. Once listening it writes one line to stderr,
 ``hvbta viewer: serving http://HOST:PORT/`` (with ``--port 0``, the port it got), and runs
 until SIGINT or SIGTERM. Exit codes: 0 stopped, 2 a bad option or setting (named).
@@ -32,8 +33,9 @@ def _settings():  # -> app.config.Settings
 
 @click.command("viewer")
 @click.option("--host", default=None,
-              help="Address to listen on [default: HVBTA_VIEWER_HOST, 127.0.0.1]. viser has no authentication: "
-                   "expose it only behind a reverse proxy that authenticates.")
+              help="Address to listen on [default: HVBTA_VIEWER_HOST, 127.0.0.1]. Browsers sign in with the dashboard's "
+                   "viewer link; it answers only to loopback names, this address and HVBTA_VIEWER_URL's host. "
+                   "To share it, put it behind a reverse proxy with TLS.")
 @click.option("--port", type=click.IntRange(0, 65535), default=None,
               help="Port [default: HVBTA_VIEWER_PORT, 8080]; 0 takes any free port (printed).")
 def viewer(host: str | None, port: int | None) -> None:
@@ -48,7 +50,8 @@ def viewer(host: str | None, port: int | None) -> None:
     logging.getLogger("websockets").setLevel(logging.WARNING)  # not a line per browser connection
     engine = engine_for(settings)
     view = Viewer(PlanStore(engine), host=settings.viewer_host if host is None else host,
-                  port=settings.viewer_port if port is None else port, poll_seconds=settings.viewer_poll_seconds)
+                  port=settings.viewer_port if port is None else port, poll_seconds=settings.viewer_poll_seconds,
+                  auth=settings.auth == "on", public_url=settings.viewer_url)
     try:
         view.start()
     except ViewerError as exc:

@@ -1,12 +1,12 @@
 """Starting viser quietly, and only ever with the client build its wheel ships.
 
-viser's ``ViserServer`` calls ``viser._client_autobuild.ensure_client_is_built()``, which,
-for an editable (source) install whose TypeScript looks newer than its build, installs
-Node.js with nodeenv and runs ``npm install`` and ``vite build`` — downloads at run time.
-:func:`ensure_prebuilt_client` checks that the built client (``viser/client/build/index.html``,
-which the wheel ships) is there and replaces that hook with a check of the same file, so
-no path of ours can start npm or reach the network. :func:`quiet_server` starts a server
-without viser's console banner.
+viser's ``ViserServer`` builds its web client with Node.js and npm only for an *editable*
+(source) install whose build is missing or older than its TypeScript; an install from the
+wheel (``pip install viser``, what ``pyproject.toml`` asks for: ``viser>=1.1,<2``) only
+checks that the built ``viser/client/build/index.html`` is there. :func:`ensure_prebuilt_client`
+makes that check first and refuses a source checkout of viser, so no path of ours can start
+npm or reach the network; nothing of viser's is patched. :func:`quiet_server` starts a
+server without viser's console banner.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ import io
 from pathlib import Path
 
 import viser
-import viser._client_autobuild as _autobuild
 
-CLIENT_INDEX = Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
+VISER_DIR = Path(viser.__file__).resolve().parent
+CLIENT_INDEX = VISER_DIR / "client" / "build" / "index.html"
 
 
 class ViewerError(RuntimeError):
@@ -30,18 +30,17 @@ class ViewerError(RuntimeError):
         self.field = field
 
 
-def _check_build() -> None:
+def ensure_prebuilt_client() -> Path:
+    """The built client's ``index.html``; raises :class:`ViewerError` if it is missing or viser
+    is a source checkout (whose server may run npm). Idempotent."""
+    if VISER_DIR.parent.name == "src" and (VISER_DIR / "client" / "src").is_dir():
+        raise ViewerError(f"viser is installed from a source checkout ({VISER_DIR}), whose server builds its web "
+                          "client with npm; install viser from its wheel (pip install 'viser>=1.1,<2').")
     if not CLIENT_INDEX.is_file():
         raise ViewerError(
             f"viser's built web client is missing ({CLIENT_INDEX}); reinstall viser from its wheel "
             "(pip install --force-reinstall viser). hvbta never builds it with npm."
         )
-
-
-def ensure_prebuilt_client() -> Path:
-    """The built client's ``index.html``; raises :class:`ViewerError` if it is missing. Idempotent."""
-    _check_build()
-    _autobuild.ensure_client_is_built = _check_build  # never nodeenv / npm / vite at run time
     return CLIENT_INDEX
 
 

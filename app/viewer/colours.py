@@ -15,6 +15,10 @@ RGB = tuple[int, int, int]
 
 UNASSIGNED: RGB = (150, 150, 150)
 """Tasks no robot is assigned to, and the robots with no task."""
+OFFLINE: RGB = (70, 70, 74)
+"""Robots that are offline (they stand still, shown dark and labelled "offline")."""
+SELECTED: RGB = (255, 196, 0)
+"""The selected robot's halo, its path and the outline of its tasks."""
 OBSTACLE: RGB = (96, 88, 80)
 GROUND: RGB = (236, 236, 232)
 

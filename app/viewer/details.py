@@ -16,6 +16,16 @@ from typing import Any
 from app.viewer.scene import PlanScene, RobotView, TaskView
 
 TOP = 5
+LEGEND = "\n".join([
+    "- **Spheres**: robots, each in its own colour; a **dark** one labelled *(offline)* stands still",
+    "- **Pads** on task cells, in the colour of the robot doing the task (grey: nobody):",
+    "  faint and flat *waiting* · raised and full *working* · pale and flat *done*",
+    "- a label *name +2*: three tasks stacked on one cell (storeys); the details list them",
+    "- **Lines**: each robot's moves in its colour; in *Space-time* height is time, a wait is vertical"
+    " and a thick vertical bar is a task being worked",
+    "- **Yellow**: the selection: the robot's halo, its path, the outline of its tasks",
+    "- **Boxes**: obstacles",
+])
 _SPECIAL = re.compile(r"([\\`*_\[\]<>#|~])")
 
 
@@ -58,7 +68,8 @@ def _cell_lines(cell: dict[str, Any]) -> list[str]:
 def _schedule_text(task: TaskView) -> str:
     if task.start is None:
         return "not scheduled"
-    return f"round {task.round}, works at steps {task.start}–{task.end}"
+    where = f"round {task.round}, " if task.round is not None else ""
+    return f"{where}works at steps {task.start}–{task.end}"
 
 
 def robot_details(scene: PlanScene, name: str) -> str:
@@ -136,11 +147,27 @@ def plan_summary(scene: PlanScene, title: str = "") -> str:
     if scene.status is None:
         return head + where + f"\n\n{len(scene.robots)} robots, {len(scene.tasks)} tasks · no plan yet"
     m = (scene.result or {}).get("metrics", {})
-    assigned = sum(1 for t in scene.tasks if t.robot is not None)
     parts = [f"status **{md(scene.status)}**", f"makespan {m.get('makespan')}", f"sum of costs {m.get('sum_of_costs')}"]
     if isinstance(m.get("total_suitability"), (int, float)):
         parts.append(f"total suitability {m['total_suitability']:.3f}")
     if isinstance(m.get("quality"), (int, float)):
         parts.append(f"{m['quality']:.3f} × optimal")
-    return (head + where + "\n\n" + " · ".join(parts)
-            + f"\n\n{len(scene.robots)} robots, {assigned}/{len(scene.tasks)} tasks assigned")
+    return head + where + "\n\n" + " · ".join(parts) + "\n\n" + task_counts(scene)
+
+
+def task_counts(scene: PlanScene) -> str:
+    """``30 robots (2 offline) · 40 of 40 tasks to do assigned · 20 done before this plan``: tasks the
+    snapshot already marks done (a re-plan's) or cancelled are counted apart, never as missing."""
+    status = [spec.status for spec in scene.scenario.tasks]
+    done = status.count("done")
+    cancelled = status.count("cancelled")
+    to_do = [t for t, st in zip(scene.tasks, status) if st not in ("done", "cancelled")]
+    assigned = sum(1 for t in to_do if t.robot is not None)
+    offline = sum(1 for r in scene.robots if r.status == "offline")
+    parts = [f"{len(scene.robots)} robots" + (f" ({offline} offline)" if offline else ""),
+             f"{assigned} of {len(to_do)} tasks to do assigned"]
+    if done:
+        parts.append(f"{done} done before this plan")
+    if cancelled:
+        parts.append(f"{cancelled} cancelled")
+    return " · ".join(parts)

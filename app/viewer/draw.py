@@ -9,13 +9,16 @@ One :class:`SceneDrawing` per browser tab (on the tab's own ``client.scene``) or
 ``/site/obstacles``         every obstacle cell as one box of one batched mesh (instanced: one
                             draw call whatever the count)
 ``/robots/bodies``          one sphere per robot, one batched mesh, coloured per robot
-``/robots/labels/{i}``      robot ``i``'s name
+``/robots/labels/{i}``      robot ``i``'s name (``… (offline)`` for an offline robot, drawn dark)
 ``/tasks/pads``             one pad per task, one batched mesh; colour, height and opacity say
                             its state (:meth:`PlanScene.task_looks`)
-``/tasks/labels/{j}``       task ``j``'s name
+``/tasks/labels/{k}``       the label of task cell ``k`` (:meth:`PlanScene.task_label_groups`:
+                            one per cell, ``name +2`` for tasks stacked on it)
 ``/paths/flat``             every robot's moves as line segments in its colour
 ``/paths/space_time``       the same lifted by time (created when first shown)
 ``/paths/work``             space-time: each task's working interval, vertical (created with it)
+``/selection/…``            the selection (:meth:`SceneDrawing.select`): the robot's ``halo``,
+                            its ``path`` thick in yellow, the ``outline`` of its task cells
 ==========================  ====================================================================
 
 Hidden nodes are kept (``visible = False``), so toggles cost one message each. Moving to
@@ -31,11 +34,13 @@ from typing import Any
 import numpy as np
 import viser
 
-from app.viewer.colours import GROUND, OBSTACLE
-from app.viewer.scene import OBSTACLE_HEIGHT, ROBOT_RADIUS, PlanScene, ViewOptions
+from app.viewer.colours import GROUND, OBSTACLE, SELECTED
+from app.viewer.scene import OBSTACLE_HEIGHT, PAD_SIDE, ROBOT_RADIUS, PlanScene, Selection, ViewOptions
 
 PATH_THICKNESS_PX = 2.5
 WORK_THICKNESS_PX = 6.0
+SELECTED_THICKNESS_PX = 7.0
+HALO = 1.7  # the selected robot's halo, in robot radii
 LABEL_MAX_CHARS = 40
 
 
@@ -99,6 +104,7 @@ class SceneDrawing:
         self._labels_at: np.ndarray | None = None
         self._states: tuple[str, ...] | None = None
         self._space_time_drawn = False
+        self.selection: Selection | None = None
         self._draw()
 
     # ---- building
@@ -130,9 +136,9 @@ class SceneDrawing:
                 batched_colors=looks.colours, batched_opacities=looks.opacities, opacity=1.0, lod="off",
                 flat_shading=True, cast_shadow=False,
             )
-            for task, pos in zip(sc.tasks, sc.task_label_positions()):
-                name = f"/tasks/labels/{task.index}"
-                self.handles[name] = api.add_label(name, _short(task.name), position=pos, anchor="bottom-center",
+            for k, ((_, text, _), pos) in enumerate(zip(sc.task_label_groups(), sc.task_label_positions())):
+                name = f"/tasks/labels/{k}"
+                self.handles[name] = api.add_label(name, _short(text), position=pos, anchor="bottom-center",
                                                    font_screen_scale=0.8, visible=opt.task_labels)
         if sc.robots:
             v, f = sphere_mesh(ROBOT_RADIUS * c)
@@ -146,8 +152,8 @@ class SceneDrawing:
             labels = sc.robot_label_positions(self.t, space_time=opt.space_time)
             for robot, p in zip(sc.robots, labels):
                 name = f"/robots/labels/{robot.index}"
-                self.handles[name] = api.add_label(name, _short(robot.name), position=p, anchor="bottom-center",
-                                                   visible=opt.labels)
+                text = f"{_short(robot.name)} (offline)" if robot.status == "offline" else _short(robot.name)
+                self.handles[name] = api.add_label(name, text, position=p, anchor="bottom-center", visible=opt.labels)
             self._labels_at = labels
         points, colours = sc.path_segments(space_time=False)
         if len(points):
@@ -179,7 +185,7 @@ class SceneDrawing:
     # ---- reading
 
     def node_names(self) -> list[str]:
-        """The nodes drawn (shown or hidden)."""
+        """The nodes drawn (shown or hidden), the selection's included."""
         return list(self.handles)
 
     def visible_nodes(self) -> list[str]:
@@ -187,10 +193,60 @@ class SceneDrawing:
 
     # ---- updating
 
+    # ---- the selection
+
+    def select(self, selection: Selection | None) -> None:
+        """Highlight a robot (halo, its path thick, its tasks outlined) or a task (outline, its robot's halo); None: nothing."""
+        for name in [n for n in self.handles if n.startswith("/selection/")]:
+            self.handles.pop(name).remove()
+        self.selection = selection
+        if selection is None:
+            return
+        sc, api = self.scene, self.api
+        if selection.kind == "robot":
+            robot: str | None = selection.name
+            tasks = [sc.task(t) for t in sc.robot(selection.name).tasks]
+        else:
+            task = sc.task(selection.name)
+            robot, tasks = task.robot, [task]
+        if tasks:
+            api_points = self._outlines([t.location for t in tasks])
+            self.handles["/selection/outline"] = api.add_line_segments(
+                "/selection/outline", api_points, SELECTED, thickness=SELECTED_THICKNESS_PX / 2, thickness_units="screen")
+        if robot is not None:
+            points, _ = sc.path_segments(space_time=self.options.space_time, only=robot)
+            if len(points) and self.options.paths:
+                self.handles["/selection/path"] = api.add_line_segments(
+                    "/selection/path", points.astype(np.float32), SELECTED, thickness=SELECTED_THICKNESS_PX,
+                    thickness_units="screen")
+            self.handles["/selection/halo"] = api.add_icosphere(
+                "/selection/halo", radius=HALO * ROBOT_RADIUS * sc.cell, color=SELECTED, opacity=0.45,
+                position=tuple(self._robot_position(robot)), cast_shadow=False)
+
+    def _outlines(self, cells: list[tuple[int, int]]) -> np.ndarray:
+        """Square outlines (4 segments each) around ``cells``, just above the pads."""
+        sc = self.scene
+        half = 0.5 * (PAD_SIDE + 0.16)
+        corners = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
+        out = []
+        for cell in cells:
+            ring = np.asarray(cell, dtype=np.float64) + corners
+            pts = sc.world(ring, 0.06 * sc.cell)
+            out += [[pts[k], pts[(k + 1) % 4]] for k in range(4)]
+        return np.asarray(out, dtype=np.float32)
+
+    def _robot_position(self, name: str) -> np.ndarray:
+        return self.scene.robot_positions(self.t, space_time=self.options.space_time)[self.scene.robot(name).index]
+
     def set_time(self, t: float, *, force: bool = False) -> None:
         """Move robots and labels to time ``t`` and give the tasks their looks then."""
         sc, opt = self.scene, self.options
         self.t = sc.clamp(t)
+        halo = self.handles.get("/selection/halo")
+        if halo is not None and self.selection is not None:
+            robot = self.selection.name if self.selection.kind == "robot" else sc.task(self.selection.name).robot
+            if robot is not None:
+                halo.position = tuple(self._robot_position(robot))
         if sc.robots:
             pos = sc.robot_positions(self.t, space_time=opt.space_time)
             if force or self._bodies_at is None or not np.array_equal(pos, self._bodies_at):
@@ -235,6 +291,8 @@ class SceneDrawing:
         if old.space_time != options.space_time or (options.labels and not old.labels):
             self._labels_at = None
             self.set_time(self.t, force=old.space_time != options.space_time)
+        if self.selection is not None and (old.space_time != options.space_time or old.paths != options.paths):
+            self.select(self.selection)  # the thick path follows the paths shown
 
     def toggle(self, **changes: bool) -> None:
         """:meth:`set_options` with some fields changed, e.g. ``toggle(paths=False)``."""
@@ -246,3 +304,4 @@ class SceneDrawing:
             handle.remove()
         self.handles.clear()
         self._space_time_drawn = False
+        self.selection = None

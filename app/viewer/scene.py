@@ -40,7 +40,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from app.engine.profiles import Scenario, field_path, load_scenario
-from app.viewer.colours import RGB, UNASSIGNED, mix, robot_colour
+from app.viewer.colours import OFFLINE, RGB, UNASSIGNED, mix, robot_colour
 
 TaskState = Literal["unassigned", "waiting", "working", "done"]
 TASK_STATES: tuple[TaskState, ...] = ("unassigned", "waiting", "working", "done")
@@ -84,7 +84,7 @@ class _Loose(BaseModel):
 class _ScheduleEntry(_Loose):
     task: str
     robot: str
-    round: int = Field(0, ge=0)
+    round: int | None = Field(None, ge=0)  # None in a continuous schedule (no rounds)
     start: int = Field(ge=0)
     end: int = Field(ge=0)
     location: tuple[int, int]
@@ -227,10 +227,15 @@ class PlanScene:
         out[..., 2] = z
         return out
 
-    def camera(self) -> tuple[np.ndarray, np.ndarray]:
-        """A camera ``(position, look_at)`` that shows the whole site from the south, 45° up."""
+    def camera(self, *, space_time: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """A camera ``(position, look_at)`` that shows the whole site from the south, 45° up;
+        with ``space_time`` it looks at the middle of the time column and stands back to fit it."""
         span = max(self.site.width, self.site.height) * self.cell
         look_at = self.centre
+        if space_time:
+            column = self.step_height * max(self.horizon, 1)
+            look_at = look_at + np.array([0.0, 0.0, column / 2])
+            span = max(span, column) * 1.25
         return look_at + np.array([0.0, -0.6 * span, 0.6 * span]), look_at
 
     def cell_of(self, point: Sequence[float]) -> tuple[int, int] | None:
@@ -305,15 +310,30 @@ class PlanScene:
             return np.zeros((0, 3))
         return self.world(np.array([t.location for t in self.tasks]))
 
+    def task_label_groups(self) -> list[tuple[tuple[int, int], str, tuple[int, ...]]]:
+        """One label per task cell: ``(cell, text, task indices)``. Tasks stacked on one cell
+        (storeys) share it: the first task's name and ``+k`` for the others (all are in the
+        details), so labels never pile up on a cell."""
+        cells: dict[tuple[int, int], list[int]] = {}
+        for task in self.tasks:
+            cells.setdefault(task.location, []).append(task.index)
+        out = []
+        for cell, indices in cells.items():
+            first = self.tasks[indices[0]].name
+            out.append((cell, first if len(indices) == 1 else f"{first} +{len(indices) - 1}", tuple(indices)))
+        return out
+
     def task_label_positions(self) -> np.ndarray:
-        pos = self.task_positions()
-        pos[:, 2] = (PAD_HEIGHT["working"] + 0.1) * self.cell
-        return pos
+        """(G, 3) positions of the labels of :meth:`task_label_groups`, above the raised pads."""
+        groups = self.task_label_groups()
+        if not groups:
+            return np.zeros((0, 3))
+        return self.world(np.array([cell for cell, _, _ in groups]), (PAD_HEIGHT["working"] + 0.1) * self.cell)
 
     # ---- paths
 
-    def path_segments(self, *, space_time: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """Every robot's path as line segments: points (N, 2, 3) and colours (N, 2, 3) uint8.
+    def path_segments(self, *, space_time: bool = False, only: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Every robot's path (or robot ``only``'s) as line segments: points (N, 2, 3) and colours (N, 2, 3) uint8.
 
         A robot's path runs from step 0 to its last path entry. Flat, a wait is no segment
         (only moves are drawn, just above the ground); in space-time every step is one
@@ -322,7 +342,7 @@ class PlanScene:
         points: list[np.ndarray] = []
         colours: list[np.ndarray] = []
         lift = 0.04 * self.cell
-        for robot in self.robots:
+        for robot in self.robots if only is None else (self.robot(only),):
             last = int(self.last_entry[robot.index])
             if last == 0:
                 continue
@@ -366,7 +386,7 @@ class PlanScene:
         if self.tasks:
             names.append("/tasks/pads")
             if options.task_labels:
-                names += [f"/tasks/labels/{t.index}" for t in self.tasks]
+                names += [f"/tasks/labels/{k}" for k in range(len(self.task_label_groups()))]
         if options.paths and options.space_time and self.last_entry.any():
             names.append("/paths/space_time")  # one segment per step, waits included
         if options.paths and not options.space_time and any(r.moves for r in self.robots):
@@ -567,7 +587,7 @@ def build_scene(snapshot: Mapping[str, Any], result: Mapping[str, Any] | None = 
         else:
             timeline[i] = spec.start
         moves = int(np.any(timeline[i, 1:] != timeline[i, :-1], axis=1).sum()) if horizon else 0
-        colours[spec.name] = robot_colour(i)
+        colours[spec.name] = OFFLINE if spec.status == "offline" else robot_colour(i)
         own = tuple(assignment.get(spec.name, ()))
         robots.append(RobotView(i, spec.name, spec.type, spec.status, tuple(spec.start), colours[spec.name], own,
                                 None if own else robot_reason.get(spec.name), moves))

@@ -1,15 +1,14 @@
-"""The viewer process: a viser server, one :class:`~app.viewer.session.ClientSession` per browser tab.
+"""The viewer process: a viser server behind the viewer's door, one :class:`~app.viewer.session.ClientSession` per tab.
 
-:class:`Viewer` starts viser on ``host:port`` (``hvbta viewer``; defaults
-``HVBTA_VIEWER_HOST`` 127.0.0.1 and ``HVBTA_VIEWER_PORT`` 8080), then runs two daemon
-threads: the **poller** reads the :class:`~app.viewer.store.Catalog` every
-``poll_seconds`` (``HVBTA_VIEWER_POLL_SECONDS``) and hands changes to every tab (new sites,
-new succeeded plans: a tab following its site switches to the newer plan), and the
-**ticker** advances the clocks of the tabs that play, ``fps`` times a second.
-
-viser has no authentication: the viewer listens on localhost by default and never writes
-to the database (:func:`~app.viewer.store.read_only_engine`). To show it to others put it
-behind a reverse proxy that authenticates (docs/viewer.md).
+:class:`Viewer` starts viser on a free port of 127.0.0.1 and its :class:`~app.viewer.door.Door`
+on ``host:port`` (``hvbta viewer``; defaults ``HVBTA_VIEWER_HOST`` 127.0.0.1 and
+``HVBTA_VIEWER_PORT`` 8080): the door refuses foreign ``Host``/``Origin`` headers, signs
+browsers in with the dashboard's viewer link and tells each new tab whose sites it shows.
+Then two daemon threads run: the **poller** reads the :class:`~app.viewer.store.Catalog`
+every ``poll_seconds`` (``HVBTA_VIEWER_POLL_SECONDS``) and hands changes to every tab (new
+sites, new succeeded plans, revoked keys), and the **ticker** advances the clocks of the
+tabs that play, ``fps`` times a second. The viewer never writes to the database
+(:func:`~app.viewer.store.read_only_engine`).
 """
 
 from __future__ import annotations
@@ -22,7 +21,8 @@ import time
 
 import viser
 
-from app.viewer.client import ViewerError, quiet_server, stop_quietly
+from app.viewer.client import CLIENT_INDEX, ViewerError, quiet_server, stop_quietly
+from app.viewer.door import Door, allowed_hosts
 from app.viewer.session import ClientSession
 from app.viewer.store import Catalog, PlanStore, StoreUnavailable
 
@@ -57,7 +57,8 @@ class Viewer:
     """The viser viewer of the sites and plans in ``store``."""
 
     def __init__(self, store: PlanStore, *, host: str = "127.0.0.1", port: int = 8080,
-                 poll_seconds: float = 2.0, fps: float = DEFAULT_FPS):
+                 poll_seconds: float = 2.0, fps: float = DEFAULT_FPS, auth: bool = True, public_url: str = ""):
+        """``auth``: tabs need the dashboard's viewer link (HVBTA_AUTH=on); ``public_url``: HVBTA_VIEWER_URL."""
         if not poll_seconds > 0:
             raise ValueError(f"poll_seconds must be > 0, got {poll_seconds!r}")
         if not fps > 0:
@@ -65,7 +66,9 @@ class Viewer:
         self.store = store
         self.host, self.requested_port = host, port
         self.poll_seconds, self.fps = poll_seconds, fps
+        self.auth, self.hosts = auth, allowed_hosts(host, public_url)
         self.server: viser.ViserServer | None = None
+        self.door: Door | None = None
         self.catalog = Catalog()
         self.problem: str | None = None
         self.sessions: dict[int, ClientSession] = {}
@@ -79,11 +82,16 @@ class Viewer:
         """Listen and start the poller and the ticker. Raises :class:`ViewerError` (bad address, no client build)."""
         check_address(self.host, self.requested_port)
         self._read_catalog()
-        server = quiet_server(self.host, self.requested_port)
-        if self.requested_port and server.get_port() != self.requested_port:
+        server = quiet_server("127.0.0.1", 0)
+        door = Door(host=self.host, port=self.requested_port, upstream_port=server.get_port(),
+                    client_dir=CLIENT_INDEX.parent, auth=self.auth, hosts=self.hosts, read_key=self.store.key)
+        try:
+            door.start()
+        except OSError as exc:
             stop_quietly(server)
-            raise ViewerError(f"port {self.requested_port} on {self.host} was taken while starting", field="port")
-        self.server = server
+            raise ViewerError(f"port {self.requested_port} on {self.host} was taken while starting ({exc.strerror})",
+                              field="port") from None
+        self.server, self.door = server, door
         server.gui.configure_theme(show_share_button=False, control_width="medium")
         server.gui.set_panel_label(TITLE)
         server.on_client_connect(self._connect)
@@ -101,6 +109,9 @@ class Viewer:
         for thread in self._threads:
             thread.join(timeout=5)
         self._threads.clear()
+        if self.door is not None:
+            self.door.stop()
+            self.door = None
         if self.server is not None:
             stop_quietly(self.server)
             self.server = None
@@ -112,8 +123,8 @@ class Viewer:
 
     @property
     def port(self) -> int:
-        assert self.server is not None, "the viewer is not started"
-        return self.server.get_port()
+        assert self.door is not None, "the viewer is not started"
+        return self.door.port
 
     @property
     def url(self) -> str:
@@ -123,10 +134,11 @@ class Viewer:
     # ---- clients
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        session = ClientSession(client, self.store, self.catalog, problem=self.problem)
+        identity = self.door.claim() if self.door is not None else None
+        session = ClientSession(client, self.store, self.catalog, identity=identity, problem=self.problem)
         with self._lock:
             self.sessions[client.client_id] = session
-        log.info("viewer: tab %s connected", client.client_id)
+        log.info("viewer: tab %s connected for %s", client.client_id, identity.name if identity else "nobody")
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:

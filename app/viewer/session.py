@@ -3,14 +3,21 @@
 Every tab chooses its site and plan, plays, pauses and scrubs time, and shows or hides
 paths, labels and obstacles without affecting other tabs. The GUI:
 
-* **Plan**: site and plan selectors (a site's succeeded plans, newest first, or the site as
-  it is now when it has none), "Follow new plans" (on: when a newer plan of the shown site
-  succeeds, switch to it), the plan's summary.
+* **Plan**: site and plan selectors (the sites the tab's key may see; a site's succeeded
+  plans, newest first, a re-plan named with the plan and step it started from, or the site
+  as it is now when it has none), "Follow new plans" (off at first: a newer plan of the
+  shown site is announced and offered with a *Show plan #N* button; on: the tab switches to
+  it), the plan's summary.
 * **Time**: the time-step slider, Play/Pause, steps per second, Space-time.
 * **Show**: paths, robot labels, task labels (off at first for a site with more than
-  :data:`~app.viewer.scene.MANY_TASK_LABELS` tasks), obstacles.
+  :data:`~app.viewer.scene.MANY_TASK_LABELS` tasks), obstacles, and the legend.
 * **Details**: robot and task selectors (a click on a robot or a task in the scene selects
-  it too) and the selected one's profile, requirements, assignment and suitability.
+  it too: the selected robot gets a halo, its path a thick line and its tasks an outline;
+  a selected task gets the outline and its robot the halo) and the selected one's profile,
+  requirements, assignment and suitability.
+
+A tab shows only the sites its :class:`~app.viewer.door.Identity` may see (the API's
+tenancy rule); a tab without one (or whose key is revoked) shows none.
 
 Thread-safety: viser runs GUI callbacks on its thread pool, the viewer's ticker calls
 :meth:`ClientSession.tick` and its poller :meth:`ClientSession.on_catalog`; each takes the
@@ -28,11 +35,13 @@ from typing import Any, Protocol
 
 import viser
 
-from app.viewer.details import md, plan_summary, robot_details, task_details
+from app.viewer.details import LEGEND, md, plan_summary, robot_details, task_details
+from app.viewer.door import Identity
 from app.viewer.draw import SceneDrawing
 from app.viewer.scene import (
     PlanScene,
     SceneError,
+    Selection,
     ViewOptions,
     build_scene,
     default_options,
@@ -47,6 +56,8 @@ NO_SITES = "(no sites yet)"
 NO_PLAN = "(no plan: the site as it is now)"
 NOTHING = "—"
 HINT = "Click a robot or a task in the scene, or choose one above."
+SIGNED_OUT = ("**Not signed in.** This viewer shows each site manager their own sites: open it from the "
+              "dashboard (a plan's page, *Open in the 3D viewer*).")
 
 
 class Source(Protocol):
@@ -69,10 +80,13 @@ def _user(handler: Callable[[], None]) -> Callable[[viser.GuiEvent], None]:
 class ClientSession:
     """The state and GUI of one connected browser tab."""
 
-    def __init__(self, client: viser.ClientHandle, source: Source, catalog: Catalog, *, problem: str | None = None):
+    def __init__(self, client: viser.ClientHandle, source: Source, catalog: Catalog, *,
+                 identity: Identity | None = None, problem: str | None = None):
         self.client = client
         self.source = source
-        self.catalog = catalog
+        self.identity = identity
+        self.catalog = catalog.visible_to(identity)
+        self.newer: PlanEntry | None = None
         self.lock = threading.RLock()
         self.site_id: int | None = None
         self.plan_id: int | None = None
@@ -94,8 +108,10 @@ class ClientSession:
         with gui.add_folder("Plan"):
             self.site_dd = gui.add_dropdown("Site", (NO_SITES,))
             self.plan_dd = gui.add_dropdown("Plan", (NO_PLAN,))
-            self.follow_cb = gui.add_checkbox("Follow new plans", True,
-                                              hint="When a newer plan of this site succeeds, show it.")
+            self.follow_cb = gui.add_checkbox("Follow new plans", False,
+                                              hint="On: when a newer plan of this site succeeds, show it at once. "
+                                                   "Off: it is announced and offered below.")
+            self.newer_btn = gui.add_button("Show the newer plan", visible=False)
             self.summary_md = gui.add_markdown("")
         with gui.add_folder("Time"):
             self.time_slider = gui.add_slider("Time step", min=0, max=0, step=1, initial_value=0)
@@ -107,6 +123,8 @@ class ClientSession:
             self.labels_cb = gui.add_checkbox("Robot labels", True)
             self.task_labels_cb = gui.add_checkbox("Task labels", True)
             self.obstacles_cb = gui.add_checkbox("Obstacles", True)
+            with gui.add_folder("Legend", expand_by_default=False):
+                gui.add_markdown(LEGEND)
         with gui.add_folder("Details"):
             self.robot_dd = gui.add_dropdown("Robot", (NOTHING,))
             self.task_dd = gui.add_dropdown("Task", (NOTHING,))
@@ -116,6 +134,7 @@ class ClientSession:
         self.plan_dd.on_update(_user(self._on_plan))
         self.time_slider.on_update(_user(self._on_slider))
         self.play_btn.on_click(lambda _e: self.toggle_play())
+        self.newer_btn.on_click(lambda _e: self.show_newer())
         self.space_time_cb.on_update(_user(lambda: self.set_options(space_time=self.space_time_cb.value)))
         self.paths_cb.on_update(_user(lambda: self.set_options(paths=self.paths_cb.value)))
         self.labels_cb.on_update(_user(lambda: self.set_options(labels=self.labels_cb.value)))
@@ -157,13 +176,16 @@ class ClientSession:
         elif self.catalog.sites:
             self.show(self.catalog.sites[0].id, None, reframe=True)
         else:
-            self.summary_md.content = self.problem or "No sites yet: import one through the API (`POST /v1/sites/import`)."
+            self.summary_md.content = self.problem or (SIGNED_OUT if self.identity is None else
+                                                       "No sites yet: import one through the API (`POST /v1/sites/import`).")
 
     # ---- showing a plan
 
     def show(self, site_id: int, plan_id: int | None, *, reframe: bool = False) -> bool:
         """Show ``plan_id`` of ``site_id`` (None: the site as it is now). False, with the reason shown, if it cannot."""
         with self.lock:
+            if self.catalog.site(site_id) is None:  # not a site this tab may see
+                return False
             title = f"{self._site_label(site_id)}, " + (f"plan #{plan_id}" if plan_id is not None else "no plan yet")
             try:
                 if plan_id is not None:
@@ -182,6 +204,8 @@ class ClientSession:
                 self.task_labels_cb.value = self.options.task_labels
             self.site_id, self.plan_id, self.scene = site_id, plan_id, scene
             self.playing, self.t = False, 0.0
+            if self.newer is not None and (self.newer.site_id != site_id or (plan_id or 0) >= self.newer.id):
+                self._offer_newer(None)
             with self.client.atomic():
                 if self.drawing is not None:
                     self.drawing.remove()
@@ -197,12 +221,29 @@ class ClientSession:
             self.robot_dd.value = self.task_dd.value = NOTHING
             self.details_md.content = HINT
             if reframe:
-                position, look_at = scene.camera()
-                camera = self.client.camera
-                camera.up_direction = (0.0, 0.0, 1.0)
-                camera.position = tuple(position)  # moves look_at along: set it after
-                camera.look_at = tuple(look_at)
+                self._frame()
             return True
+
+    def _frame(self) -> None:
+        """Point the camera at the whole scene (the space-time column too when it is shown)."""
+        assert self.scene is not None
+        position, look_at = self.scene.camera(space_time=self.options.space_time)
+        camera = self.client.camera
+        camera.up_direction = (0.0, 0.0, 1.0)
+        camera.position = tuple(position)  # moves look_at along: set it after
+        camera.look_at = tuple(look_at)
+
+    def _offer_newer(self, entry: PlanEntry | None) -> None:
+        self.newer = entry
+        if entry is not None:
+            self.newer_btn.label = f"Show plan #{entry.id}"
+        self.newer_btn.visible = entry is not None
+
+    def show_newer(self) -> None:
+        """Show the newer plan offered by the button."""
+        with self.lock:
+            if self.newer is not None:
+                self.show(self.newer.site_id, self.newer.id)
 
     def _on_site(self) -> None:
         with self.lock:
@@ -269,10 +310,12 @@ class ClientSession:
 
     def set_options(self, **changes: bool) -> None:
         with self.lock:
-            self.options = replace(self.options, **changes)
+            old, self.options = self.options, replace(self.options, **changes)
             if self.drawing is not None:
                 with self.client.atomic():
                     self.drawing.set_options(self.options)
+                if old.space_time != self.options.space_time:
+                    self._frame()  # the column is taller than the site is wide
 
     def select(self, kind: str, name: str) -> None:
         """Show the details of robot or task ``name`` (``—``: nothing)."""
@@ -282,6 +325,8 @@ class ClientSession:
             other = self.task_dd if kind == "robot" else self.robot_dd
             if name == NOTHING:
                 self.details_md.content = HINT
+                if self.drawing is not None:
+                    self.drawing.select(None)
                 return
             other.value = NOTHING
             mine = self.robot_dd if kind == "robot" else self.task_dd
@@ -292,6 +337,18 @@ class ClientSession:
             except KeyError as exc:
                 text = md(exc)
             self.details_md.content = text
+            if self.drawing is not None:
+                with self.client.atomic():
+                    self.drawing.select(Selection(kind, name))  # type: ignore[arg-type]
+
+    def _sign_out(self) -> None:
+        """The tab's key was revoked: it shows nothing from now on."""
+        log.info("viewer: tab %s signed out (key %s revoked)", self.client.client_id, self.identity.key_id if self.identity else None)
+        self.identity = None
+        if self.drawing is not None:
+            self.drawing.remove()
+            self.drawing = None
+        self.scene, self.site_id, self.plan_id, self.playing = None, None, None, False
 
     def _on_scene_click(self, event: Any) -> None:
         with self.lock:
@@ -305,9 +362,12 @@ class ClientSession:
     # ---- new data
 
     def on_catalog(self, catalog: Catalog, new_plan_ids: set[int], *, problem: str | None = None) -> None:
-        """New sites or plans: refresh the selectors; follow a newer plan of the shown site."""
+        """New sites or plans: refresh the selectors; offer (or follow) a newer plan of the shown site."""
         with self.lock:
-            self.catalog, self.problem = catalog, problem
+            if self.identity is not None and self.identity.key_id is not None and self.identity.key_id not in catalog.keys:
+                self._sign_out()
+            self.catalog, self.problem = catalog.visible_to(self.identity), problem
+            new_plan_ids = new_plan_ids & self.catalog.plan_ids()
             self._fill_sites()
             if self.site_id is None or self.catalog.site(self.site_id) is None:
                 self.site_id = self.plan_id = None
@@ -320,10 +380,12 @@ class ClientSession:
                 if self.follow_cb.value:
                     self.show(self.site_id, newest.id)
                 else:
-                    self.client.add_notification("New plan", f"{newest.label} of {self._site_label(self.site_id)} succeeded.",
+                    self._offer_newer(newest)
+                    self.client.add_notification("New plan", f"{newest.label} of {self._site_label(self.site_id)} "
+                                                 "succeeded: “Show plan” in the Plan panel opens it.",
                                                  auto_close_seconds=8.0)
             for pid in sorted(new_plan_ids):
-                entry = next((p for e in catalog.plans.values() for p in e if p.id == pid), None)
+                entry = next((p for e in self.catalog.plans.values() for p in e if p.id == pid), None)
                 if entry is not None and entry.site_id != self.site_id:
                     self.client.add_notification("New plan", f"{entry.label} of {self._site_label(entry.site_id)} succeeded.",
                                                  auto_close_seconds=8.0)

@@ -6,7 +6,7 @@ SQLite connections run ``PRAGMA query_only = ON``, PostgreSQL sessions
 number of API and worker processes.
 
 :meth:`PlanStore.catalog` is one query for the sites and one for the ids of the succeeded
-plans (never their documents); the viewer polls it every ``HVBTA_VIEWER_POLL_SECONDS``
+plans (never their documents) and one for the live API keys; the viewer polls it every ``HVBTA_VIEWER_POLL_SECONDS``
 and compares. :meth:`PlanStore.plan` loads one plan's snapshot and result, kept in a small
 LRU cache (a succeeded plan's documents never change).
 """
@@ -28,7 +28,8 @@ from sqlmodel import Session, select
 from app.config import Settings
 from app.db import create_db_engine
 from app.documents import document, robots_of, tasks_of
-from app.models import Plan, Site
+from app.models import ApiKey, Plan, Site
+from app.viewer.door import Identity, KeyRow
 
 PLAN_CACHE_SIZE = 16
 
@@ -42,6 +43,7 @@ class SiteEntry:
     id: int
     name: str
     revision: int
+    owner_id: int | None = None
 
     @property
     def label(self) -> str:
@@ -53,11 +55,15 @@ class PlanEntry:
     id: int
     site_id: int
     finished_at: datetime | None
+    replan_of: int | None = None
+    replan_at: int | None = None
 
     @property
     def label(self) -> str:
+        """``plan #7 · re-plan of #2 at step 40 · 2025-05-01 10:00:00``."""
+        replan = f" · re-plan of #{self.replan_of} at step {self.replan_at}" if self.replan_of is not None else ""
         when = f" · {self.finished_at:%Y-%m-%d %H:%M:%S}" if self.finished_at else ""
-        return f"plan #{self.id}{when}"
+        return f"plan #{self.id}{replan}{when}"
 
 
 @dataclass(frozen=True)
@@ -66,6 +72,15 @@ class Catalog:
 
     sites: tuple[SiteEntry, ...] = ()
     plans: Mapping[int, tuple[PlanEntry, ...]] = field(default_factory=dict)
+    keys: frozenset[int] = frozenset()  # the live (not revoked) API keys
+
+    def visible_to(self, identity: Identity | None) -> Catalog:
+        """The part of the catalog ``identity`` may see (None: nothing)."""
+        if identity is None:
+            return Catalog(keys=self.keys)
+        sites = tuple(s for s in self.sites if identity.sees(s.owner_id))
+        ids = {s.id for s in sites}
+        return Catalog(sites, {k: v for k, v in self.plans.items() if k in ids}, self.keys)
 
     def site(self, site_id: int) -> SiteEntry | None:
         return next((s for s in self.sites if s.id == site_id), None)
@@ -139,13 +154,17 @@ class PlanStore:
         self._check_file()
         try:
             with self._session() as session:
-                sites = tuple(SiteEntry(int(i), n, int(r)) for i, n, r in
-                              session.exec(select(Site.id, Site.name, Site.revision).order_by(Site.id)))  # type: ignore[arg-type]
-                rows = session.exec(select(Plan.id, Plan.site_id, Plan.finished_at)
+                sites = tuple(SiteEntry(int(i), n, int(r), o) for i, n, r, o in
+                              session.exec(select(Site.id, Site.name, Site.revision, Site.owner_id)  # type: ignore[call-overload]
+                                           .order_by(Site.id)))
+                rows = session.exec(select(Plan.id, Plan.site_id, Plan.finished_at, Plan.replan_of,  # type: ignore[call-overload]
+                                           Plan.replan_at)
                                     .where(Plan.status == "succeeded").order_by(Plan.id.desc()))  # type: ignore[union-attr]
                 plans: dict[int, list[PlanEntry]] = {}
-                for pid, sid, finished in rows:
-                    plans.setdefault(int(sid), []).append(PlanEntry(int(pid), int(sid), finished))
+                for pid, sid, finished, of, at in rows:
+                    plans.setdefault(int(sid), []).append(PlanEntry(int(pid), int(sid), finished, of, at))
+                keys = frozenset(int(k) for k in session.exec(select(ApiKey.id).where(  # type: ignore[call-overload]
+                    ApiKey.revoked_at.is_(None))))  # type: ignore[union-attr]
         except SQLAlchemyError as exc:
             raise self._unavailable(exc) from None
         # SQLite may give a deleted plan's id to a new one: forget cached documents whose plan is
@@ -154,7 +173,19 @@ class PlanStore:
         with self._lock:
             for pid in [p for p, (finished, _) in self._cache.items() if current.get(p) != finished]:
                 del self._cache[pid]
-        return Catalog(sites, {k: tuple(v) for k, v in plans.items()})
+        return Catalog(sites, {k: tuple(v) for k, v in plans.items()}, keys)
+
+    def key(self, key_id: int) -> KeyRow | None:
+        """The live API key ``key_id`` (hash, name, role), or None if it is unknown or revoked."""
+        self._check_file()
+        try:
+            with self._session() as session:
+                row = session.get(ApiKey, key_id)
+        except SQLAlchemyError as exc:
+            raise self._unavailable(exc) from None
+        if row is None or row.revoked_at is not None:
+            return None
+        return KeyRow(row.key_hash, row.name, row.role)
 
     def plan(self, plan_id: int) -> tuple[dict[str, Any], dict[str, Any]]:
         """``(snapshot, result)`` of succeeded plan ``plan_id``; KeyError if there is none such."""

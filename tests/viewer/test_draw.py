@@ -8,7 +8,6 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 import viser
-import viser._client_autobuild
 
 from app.viewer import client as viewer_client
 from app.viewer.client import (
@@ -109,13 +108,41 @@ def test_the_viewer_never_builds_the_client(monkeypatch):
     monkeypatch.setattr(subprocess, "run", refuse)
     monkeypatch.setattr(subprocess, "Popen", refuse)
     assert ensure_prebuilt_client() == CLIENT_INDEX and CLIENT_INDEX.is_file()
-    assert viser._client_autobuild.ensure_client_is_built is not None
-    viser._client_autobuild.ensure_client_is_built()  # our check: no nodeenv, no npm
-    srv = quiet_server("127.0.0.1", 0)
+    srv = quiet_server("127.0.0.1", 0)  # viser's own check of its wheel's build: no nodeenv, no npm
     stop_quietly(srv)
+
+
+def test_a_source_checkout_of_viser_is_refused(monkeypatch, tmp_path):
+    checkout = tmp_path / "src" / "viser"
+    (checkout / "client" / "src").mkdir(parents=True)
+    monkeypatch.setattr(viewer_client, "VISER_DIR", checkout)
+    with pytest.raises(ViewerError, match="source checkout"):
+        ensure_prebuilt_client()
 
 
 def test_a_missing_client_build_is_a_clear_error(monkeypatch, tmp_path):
     monkeypatch.setattr(viewer_client, "CLIENT_INDEX", tmp_path / "index.html")
     with pytest.raises(ViewerError, match="built web client is missing"):
         ensure_prebuilt_client()
+
+
+def test_selecting_a_robot_highlights_it_its_path_and_its_tasks(scene_api, table1):
+    from app.viewer.scene import Selection
+
+    scene = build_scene(*table1)
+    drawing = SceneDrawing(scene_api, scene)
+    drawing.select(Selection("robot", "A"))
+    assert {"/selection/halo", "/selection/path", "/selection/outline"} <= set(drawing.node_names())
+    assert len(drawing.handles["/selection/outline"].points) == 4  # A does one task: one square
+    start = np.array(drawing.handles["/selection/halo"].position)
+    drawing.set_time(10)
+    np.testing.assert_allclose(drawing.handles["/selection/halo"].position,
+                               scene.robot_positions(10)[scene.robot("A").index], rtol=1e-5)
+    assert not np.allclose(start, drawing.handles["/selection/halo"].position)
+    drawing.select(Selection("task", "Transport Module"))  # the task's outline and its robot's halo
+    assert {"/selection/halo", "/selection/path", "/selection/outline"} <= set(drawing.node_names())
+    drawing.select(Selection("robot", "B"))  # no task, no path: the halo only
+    assert [n for n in drawing.node_names() if n.startswith("/selection/")] == ["/selection/halo"]
+    drawing.select(None)
+    assert not [n for n in drawing.node_names() if n.startswith("/selection/")]
+    assert sorted(drawing.visible_nodes()) == sorted(scene.nodes())

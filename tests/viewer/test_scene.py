@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.viewer.colours import UNASSIGNED, mix, robot_colour
-from app.viewer.details import md, plan_summary, robot_details, task_details
+from app.viewer.colours import OFFLINE, UNASSIGNED, mix, robot_colour
+from app.viewer.details import LEGEND, md, plan_summary, robot_details, task_details
 from app.viewer.scene import (
     PAD_HEIGHT,
     ROBOT_RADIUS,
@@ -201,7 +201,8 @@ def test_details_quote_profile_assignment_schedule_and_suitability(table1):
     assert "**Suitability of C**: 0.899 (rules)" in t
     assert "✓ reach\\_m 2.8 m, needs ≥ 2.5 m" in t
     assert "- A: 0.000: fails terrain flat" in t  # a robot that cannot do it says why
-    assert "status **succeeded**" in plan_summary(scene, "plan 1") and "2/2 tasks assigned" in plan_summary(scene)
+    assert "status **succeeded**" in plan_summary(scene, "plan 1")
+    assert "3 robots · 2 of 2 tasks to do assigned" in plan_summary(scene)
     snapshot, result = table1
     lean = copy.deepcopy(result)
     del lean["suitability"]["cells"]
@@ -209,6 +210,53 @@ def test_details_quote_profile_assignment_schedule_and_suitability(table1):
     with pytest.raises(KeyError):
         robot_details(scene, "Z")
     assert md("a_b*[c]") == "a\\_b\\*\\[c\\]"
+
+
+def test_a_replan_counts_tasks_done_before_it_apart_and_offline_robots_look_offline():
+    doc = small_site()
+    doc["tasks"].append({"name": "Old", "location": [3, 0], "status": "done"})
+    doc["robots"][1]["status"] = "offline"
+    scene = build_scene(doc, small_result())
+    text = plan_summary(scene)
+    assert "2 robots (1 offline) · 1 of 2 tasks to do assigned · 1 done before this plan" in text
+    assert scene.robot("idle").colour == OFFLINE and scene.robot("r").colour == robot_colour(0)
+    assert "Boxes" in LEGEND and "offline" in LEGEND
+
+
+def test_tasks_stacked_on_one_cell_share_one_label():
+    doc = small_site()
+    doc["tasks"] += [{"name": "T storey 2", "location": [2, 0]}, {"name": "T storey 3", "location": [2, 0]}]
+    scene = build_scene(doc, None)
+    groups = scene.task_label_groups()
+    assert [(cell, text) for cell, text, _ in groups] == [((2, 0), "T +2"), ((0, 2), "U")]
+    assert groups[0][2] == (0, 2, 3)
+    assert scene.nodes().count("/tasks/labels/0") == 1 and "/tasks/labels/2" not in scene.nodes()
+    assert scene.task_label_positions().shape == (2, 3)
+
+
+def test_a_continuous_schedule_without_rounds_is_drawn():
+    result = small_result()
+    result["schedule"][0].update(round=None, arrival=3, release=0, type="lifting")
+    scene = build_scene(small_site(), result)
+    assert scene.task("T").round is None
+    assert "**Assigned** to r: works at steps 3–5" in task_details(scene, "T")
+
+
+def test_the_space_time_camera_stands_back_to_fit_the_column():
+    scene = build_scene(small_site(), small_result())
+    flat, flat_at = scene.camera()
+    lifted, lifted_at = scene.camera(space_time=True)
+    column = scene.step_height * scene.horizon
+    assert lifted_at[2] == pytest.approx(column / 2) and flat_at[2] == 0
+    assert np.linalg.norm(lifted - lifted_at) > np.linalg.norm(flat - flat_at)
+
+
+def test_one_robots_path_segments():
+    scene = build_scene(small_site(), small_result())
+    mine, _ = scene.path_segments(only="r")
+    everyone, _ = scene.path_segments()
+    assert len(mine) == 2 and len(everyone) == 2  # idle never moves
+    assert len(scene.path_segments(only="idle")[0]) == 0
 
 
 # --------------------------------------------------------------------------- bad documents
