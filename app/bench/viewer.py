@@ -124,7 +124,7 @@ def startup_seconds(database_url: str, timeout: float = 60.0) -> float:
                 conn.request("GET", "/")
                 response = conn.getresponse()
                 response.read()
-                if response.status == 200:
+                if response.status in (200, 401):  # 401: the door's sign-in page (no viewer link): it serves
                     return time.perf_counter() - start
             except OSError:
                 pass

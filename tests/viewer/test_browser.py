@@ -28,8 +28,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.apikeys import create_key
+from app.db import create_db_engine, session_scope
 from app.viewer.replay import replay_html
 from app.viewer.store import PlanStore, read_only_engine
+from app.viewer.tokens import mint
 from tests.conftest import ROOT
 from tests.viewer.conftest import add_plan, seed
 
@@ -57,17 +60,32 @@ def changed_share(a: np.ndarray, b: np.ndarray) -> float:
     return float((np.abs(a - b).sum(axis=2) > 30).mean())
 
 
-def settled(page, *, timeout: float = 45.0) -> np.ndarray:
-    """A screenshot once the canvas shows something and stops changing (labels render late in software)."""
+WAIT_S = 120.0  # software WebGL on a loaded machine: conditions come late, but they come
+WAIT_MS = int(WAIT_S * 1000)
+
+
+def settled(page, *, timeout: float = WAIT_S) -> np.ndarray:
+    """A screenshot once the canvas shows something and two screenshots in a row agree (labels render late)."""
     deadline = time.monotonic() + timeout
     last = pixels(page.screenshot())
     while time.monotonic() < deadline:
-        time.sleep(1.0)
+        page.wait_for_timeout(500)  # the browser's own clock between two looks; the condition decides
         now = pixels(page.screenshot())
         if not_blank(now) and changed_share(last, now) < 0.0005:
             return now
         last = now
     raise AssertionError("the canvas never settled into a rendered picture")
+
+
+def changed_from(page, before: np.ndarray, *, share: float = 0.002, timeout: float = WAIT_S) -> np.ndarray:
+    """A screenshot once the canvas differs from ``before`` in more than ``share`` of its pixels."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        now = pixels(page.screenshot())
+        if not_blank(now) and changed_share(before, now) > share:
+            return now
+        page.wait_for_timeout(200)
+    raise AssertionError("the picture did not change")
 
 
 def close_notices(page) -> None:
@@ -130,7 +148,19 @@ class ViewerProcess:
         return self.proc.returncode
 
 
-def test_the_viewer_renders_plays_follows_new_plans_and_keeps_tabs_apart(browser, seeded_db, table1):
+def viewer_link(database_url: str, viewer_url: str, role: str = "admin") -> str:
+    """The viewer link the dashboard hands over (``POST /v1/viewer/token``) for a new key of ``role``."""
+    engine = create_db_engine(database_url)
+    try:
+        with session_scope(engine) as session:
+            row, _ = create_key(session, f"viewer {role}", role)
+            token, _ = mint(int(row.id), row.key_hash)
+    finally:
+        engine.dispose()
+    return f"{viewer_url}?token={token}"
+
+
+def test_the_viewer_renders_plays_offers_new_plans_and_keeps_tabs_apart(browser, seeded_db, table1):
     viewer = ViewerProcess(seeded_db.url)
     context = browser.new_context(viewport=VIEWPORT)
     try:
@@ -138,42 +168,49 @@ def test_the_viewer_renders_plays_follows_new_plans_and_keeps_tabs_apart(browser
         foreign: list[str] = []
         context.on("request", lambda r: None if r.url.startswith(("data:", "blob:")) or host in r.url else foreign.append(r.url))
         page = context.new_page()
-        page.goto(viewer.url)
-        page.wait_for_selector("canvas", timeout=30_000)
-        page.get_by_text(f"plan #{seeded_db.plan_id}", exact=False).first.wait_for(timeout=30_000)
+        page.goto(viewer.url)  # not from the dashboard: no sites, a sign-in page
+        page.get_by_role("heading", name="Open the viewer from the dashboard").wait_for(timeout=WAIT_MS)
+        page.goto(viewer_link(seeded_db.url, viewer.url))
+        assert page.url == viewer.url  # the token left the address bar
+        page.wait_for_selector("canvas", timeout=WAIT_MS)
+        page.get_by_text(f"plan #{seeded_db.plan_id}", exact=False).first.wait_for(timeout=WAIT_MS)
         close_notices(page)
         still = settled(page)
-        assert not_blank(still)
 
         page.get_by_role("button", name="Play").click()
-        page.get_by_role("button", name="Pause").wait_for(timeout=10_000)
-        time.sleep(1.5)
-        playing = pixels(page.screenshot())
-        assert not_blank(playing)
-        assert changed_share(still, playing) > 0.002, "the picture did not change after Play"
+        page.get_by_role("button", name="Pause").wait_for(timeout=WAIT_MS)
+        changed_from(page, still)  # the robots move
 
-        page.get_by_role("button", name="Play").wait_for(timeout=30_000)  # played to the end, stopped there
+        page.get_by_role("button", name="Play").wait_for(timeout=WAIT_MS)  # played to the end, stopped there
         assert time_step(page) == "17"  # Table I's plan: the last task ends at step 17
-        other = context.new_page()  # a second tab: its own GUI and clock
+        other = context.new_page()  # a second tab of the same browser (signed in): its own GUI and clock
         other.goto(viewer.url)
-        other.get_by_role("button", name="Play").wait_for(timeout=30_000)
+        other.get_by_role("button", name="Play").wait_for(timeout=WAIT_MS)
         assert time_step(other) == "0" and time_step(page) == "17"
         other.close()  # software rendering of two tabs halves the CPU of each
 
-        page.get_by_text("Space-time").click()
+        ended = settled(page)
+        page.get_by_label("Robot", exact=True).click()
+        page.get_by_role("option", name="A", exact=True).click()
+        page.get_by_text("Robot A", exact=False).first.wait_for(timeout=WAIT_MS)
+        selected = changed_from(page, ended)  # the halo, A's path thick and its task outlined
+
+        page.locator("label", has_text="Space-time").click()
         page.get_by_role("button", name="Play").click()  # from the end: starts again at 0
-        time.sleep(1.6)
-        page.get_by_role("button", name="Pause").click()
-        time.sleep(1.0)
-        lifted = pixels(page.screenshot())
-        assert not_blank(lifted) and changed_share(playing, lifted) > 0.002  # paths and robots rose
+        changed_from(page, selected, share=0.01)  # paths and robots rose, the camera stood back
+        page.get_by_role("button", name="Play").wait_for(timeout=WAIT_MS)  # at the end again
 
         new_plan = add_plan(seeded_db.url, seeded_db.site_id, result=table1[1])
-        page.get_by_text(f"plan #{new_plan}", exact=False).first.wait_for(timeout=20_000)
+        offer = page.get_by_role("button", name=f"Show plan #{new_plan}")
+        offer.wait_for(timeout=WAIT_MS)  # offered, not jumped to: "Follow new plans" is off
+        offer.click()
+        page.get_by_text(f"plan #{new_plan}", exact=False).first.wait_for(timeout=WAIT_MS)
+        offer.wait_for(state="hidden", timeout=WAIT_MS)
+        page.locator("label", has_text="Follow new plans").click()  # on: the next plan is shown at once
         broken = json.loads(json.dumps(table1[1]))
         broken["paths"]["ghost"] = [[0, 0, 0]]  # a stored result that does not fit its snapshot
         add_plan(seeded_db.url, seeded_db.site_id, result=broken)
-        page.get_by_text("result.paths.ghost: robot 'ghost' is not in the snapshot").wait_for(timeout=20_000)
+        page.get_by_text("result.paths.ghost: robot 'ghost' is not in the snapshot").wait_for(timeout=WAIT_MS)
         assert page.get_by_role("button", name="Play").count() == 1  # the last good plan stays drawn
         assert foreign == [], foreign
     finally:
@@ -185,7 +222,7 @@ def test_the_viewer_renders_plays_follows_new_plans_and_keeps_tabs_apart(browser
 
 def test_the_replay_opens_offline_from_a_file_and_animates(browser, table1, tmp_path: Path):
     path = tmp_path / "replay.html"
-    path.write_text(replay_html(*table1, seconds_per_step=0.4), encoding="utf-8")
+    path.write_text(replay_html(*table1, plan="plan #1"), encoding="utf-8")
     context = browser.new_context(viewport=VIEWPORT)
     refused: list[str] = []
 
@@ -201,16 +238,14 @@ def test_the_replay_opens_offline_from_a_file_and_animates(browser, table1, tmp_
         context.route("**/*", only_files)
         page = context.new_page()
         page.goto(path.as_uri())
-        page.wait_for_selector("canvas", timeout=30_000)
+        assert page.title() == "Replay · table-1 · plan #1"
+        page.get_by_role("heading", name="table-1 · plan #1 — 17 steps").wait_for(timeout=WAIT_MS)
+        page.wait_for_selector("canvas", timeout=WAIT_MS)
         close_notices(page)
-        page.locator("svg.tabler-icon-player-pause-filled").click()  # it plays on open: pause it
+        page.locator("svg.tabler-icon-player-pause-filled").click(timeout=WAIT_MS)  # it plays on open: pause it
         paused = settled(page)
-        assert not_blank(paused)
-        page.locator("svg.tabler-icon-player-play-filled").click()
-        time.sleep(2.5)
-        playing = pixels(page.screenshot())
-        assert not_blank(playing)
-        assert changed_share(paused, playing) > 0.002, "the replay did not change after play"
+        page.locator("svg.tabler-icon-player-play-filled").click(timeout=WAIT_MS)
+        changed_from(page, paused)  # it animates
         assert refused == [], refused
     finally:
         context.close()
@@ -224,17 +259,17 @@ def test_docs_screenshots(browser, tmp_path: Path):
     context = browser.new_context(viewport={"width": 1400, "height": 860})
     try:
         page = context.new_page()
-        page.goto(viewer.url)
-        page.get_by_text(f"plan #{db.plan_id}", exact=False).first.wait_for(timeout=30_000)
-        page.get_by_role("button", name="Play").click()
-        time.sleep(8)
-        page.get_by_role("button", name="Pause").click()
+        page.goto(viewer_link(db.url, viewer.url))
+        page.get_by_text(f"plan #{db.plan_id}", exact=False).first.wait_for(timeout=WAIT_MS)
+        page.get_by_role("textbox").first.fill("150")  # the time step
+        page.get_by_role("textbox").first.press("Enter")
+        page.get_by_text("Legend").click()
         page.get_by_label("Robot", exact=True).click()
         page.get_by_role("option", name="crane-01", exact=True).click()
         close_notices(page)
         settled(page)
         page.screenshot(path=str(DOCS / "viewer.png"))
-        page.get_by_text("Space-time").click()
+        page.locator("label", has_text="Space-time").click()
         close_notices(page)
         settled(page)
         page.screenshot(path=str(DOCS / "viewer-space-time.png"))
@@ -245,14 +280,14 @@ def test_docs_screenshots(browser, tmp_path: Path):
     snapshot, result = PlanStore(engine).plan(db.plan_id)
     engine.dispose()
     path = tmp_path / "replay.html"
-    path.write_text(replay_html(snapshot, result), encoding="utf-8")
+    path.write_text(replay_html(snapshot, result, plan=f"plan #{db.plan_id}"), encoding="utf-8")
     context = browser.new_context(viewport={"width": 1400, "height": 860})
     try:
         page = context.new_page()
         page.goto(path.as_uri())
-        page.wait_for_selector("canvas", timeout=30_000)
-        time.sleep(5)
-        page.locator("svg.tabler-icon-player-pause-filled").click()
+        page.wait_for_selector("canvas", timeout=WAIT_MS)
+        page.locator("svg.tabler-icon-player-pause-filled").click(timeout=WAIT_MS)
+        page.locator("input").first.fill("150")  # the bar's clock counts plan steps
         close_notices(page)
         settled(page)
         page.screenshot(path=str(DOCS / "viewer-replay.png"))

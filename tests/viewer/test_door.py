@@ -5,6 +5,7 @@ the door) on a seeded SQLite file; browsers are played by HTTP and websocket cli
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import http.client
 import json
 import time
@@ -32,6 +33,12 @@ WAIT_S = 30.0
 CAMERA = msgspec.msgpack.encode({"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.0, 0.0, 10.0],
                                  "fov": 1.0, "near": 0.01, "far": 1000.0, "image_height": 600, "image_width": 800,
                                  "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]})
+
+
+def run(coroutine):
+    """``asyncio.run`` in a thread of its own (Playwright's sync API keeps a loop running in this one)."""
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        return pool.submit(asyncio.run, coroutine).result()
 
 
 # --------------------------------------------------------------------------- pure parts
@@ -179,10 +186,10 @@ def test_foreign_hosts_and_origins_are_refused(door):
             await open_tab(viewer, cookie=cookie, **kwargs)
         return info.value.response.status_code
 
-    assert asyncio.run(refused(host="evil.example")) == 403
-    assert asyncio.run(refused(Host="localhost")) == 403  # two Host headers
-    assert asyncio.run(refused(origin="http://evil.example")) == 403
-    assert asyncio.run(refused(origin="null")) == 403
+    assert run(refused(host="evil.example")) == 403
+    assert run(refused(Host="localhost")) == 403  # two Host headers
+    assert run(refused(origin="http://evil.example")) == 403
+    assert run(refused(origin="null")) == 403
     assert viewer.sessions == {}
 
 
@@ -200,7 +207,7 @@ def test_a_tab_needs_the_dashboards_link(door):
             await open_tab(viewer, cookie=f"{COOKIE}=1.99999999999.forged")
         return info.value.response.status_code
 
-    assert asyncio.run(refused()) == 401
+    assert run(refused()) == 401
     assert viewer.sessions == {}
 
 
@@ -230,14 +237,14 @@ def test_two_managers_see_only_their_own_sites_and_an_admin_sees_both(door):
             for tab in tabs:
                 await tab.close()
 
-    asyncio.run(three_tabs())
+    run(three_tabs())
 
 
 def test_a_revoked_key_loses_its_tab_and_its_links(door):
     viewer, t = door
     cookie = sign_in(viewer, t, "north")
 
-    async def run():
+    async def one_tab():
         tab = await open_tab(viewer, cookie=cookie)
         try:
             [session] = await asyncio.to_thread(sessions_after, viewer, 1)
@@ -248,12 +255,13 @@ def test_a_revoked_key_loses_its_tab_and_its_links(door):
                     revoke_key(db, t.keys["north"][0])
             finally:
                 engine.dispose()
-            await asyncio.to_thread(wait_until, lambda: session.identity is None, "the revoked key's tab kept its sites")
-            assert session.catalog.sites == () and session.scene is None
+            await asyncio.to_thread(wait_until, lambda: session.identity is None and session.catalog.sites == (),
+                                    "the revoked key's tab kept its sites")
+            assert session.scene is None
         finally:
             await tab.close()
 
-    asyncio.run(run())
+    run(one_tab())
     assert get(viewer, "/", Cookie=cookie).status == 401  # its cookie no longer opens the viewer
     token, _ = mint(*t.keys["north"])
     assert get(viewer, f"/?token={token}").status == 403

@@ -51,6 +51,20 @@ def test_the_replay_is_one_html_file_that_animates_the_whole_plan(table1):
     assert pads and max(pads) == pytest.approx(0.1 * 17, abs=0.051)  # both tasks done at 17
 
 
+def test_the_replay_names_site_and_plan_and_its_clock_counts_steps(table1):
+    snapshot, result = table1
+    page = replay_html(snapshot, {**result}, plan="plan #7, re-plan of #2 at step 4")
+    assert "<title>Replay · table-1 · plan #7, re-plan of #2 at step 4</title>" in page
+    assert "table-1 · plan #7, re-plan of #2 at step 4 — 17 steps; the time bar counts plan steps" in page
+    recording = decode(page)
+    assert recording["durationSeconds"] == pytest.approx(17 + 1.5)  # 1 s per step, then the hold
+    timed = copy.deepcopy(snapshot)
+    timed["site"]["step_s"] = 30
+    assert "17 steps of 30 s; 1 plan step = 0.5 s of the bar" in replay_html(timed, result, seconds_per_step=0.5)
+    lit = decode(page)["messages"]
+    assert any(m["type"] == "EnvironmentMapMessage" and m["hdri_data"] is None for _, m in lit)  # no HDRI to wait for
+
+
 def test_long_plans_get_coarser_frames_not_a_longer_replay():
     assert frame_times(0, 2, 100) == [0.0]
     assert frame_times(3, 2, 100) == [0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]

@@ -149,7 +149,8 @@ def replay(plan: PlanDep, request: Request) -> Any:
     html = cache.get(key)
     if html is None:
         try:
-            html = replay_html(plan.snapshot, plan.result)
+            html = replay_html(plan.snapshot, plan.result, plan=f"plan #{plan.id}" + (
+                f", re-plan of #{plan.replan_of} at step {plan.replan_at}" if plan.replan_of else ""))
         except SceneError as exc:
             raise ProblemError(500, f"plan {plan.id}: its stored documents cannot be drawn", errors=exc.errors) from None
         cache[key] = html
