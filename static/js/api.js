@@ -1,19 +1,20 @@
 // The REST API under /v1: requests with the user's key, problem+json errors.
 //
-// The key lives in sessionStorage (it is gone when the tab closes) and is sent as
-// `Authorization: Bearer <key>`. Every error answer of the API is an RFC 9457 problem
+// The key is remembered per browser (localStorage: every tab of this browser uses it, until
+// "Sign out" forgets it; tabs follow a sign-in or sign-out made in another one) and is sent
+// as `Authorization: Bearer <key>`. Every error answer of the API is an RFC 9457 problem
 // document (`title`, `detail`, `errors: [{field, message}]`); it becomes an ApiError.
 
 export const API = "/v1";
-const KEY = "hvbta.apiKey";
+export const KEY = "hvbta.apiKey";
 
 export function getKey() {
-  return sessionStorage.getItem(KEY) || "";
+  return localStorage.getItem(KEY) || "";
 }
 
 export function setKey(key) {
-  if (key) sessionStorage.setItem(KEY, key);
-  else sessionStorage.removeItem(KEY);
+  if (key) localStorage.setItem(KEY, key);
+  else localStorage.removeItem(KEY);
 }
 
 /** An error answer of the API (or no answer: `status` 0). */
@@ -79,6 +80,13 @@ export const get = (path, options) => request("GET", path, options);
 export const post = (path, body, options = {}) => request("POST", path, {...options, body});
 export const patch = (path, body, options = {}) => request("PATCH", path, {...options, body});
 export const del = (path, options) => request("DELETE", path, options);
+
+let choicesAsked = null;
+/** The API's closed sets (`GET /v1/dashboard/choices`: methods, planners, statuses), asked once per page load. */
+export function choices() {
+  if (!choicesAsked) choicesAsked = get("/dashboard/choices").catch((error) => { choicesAsked = null; throw error; });
+  return choicesAsked;
+}
 
 /** Every item of a paged list (`{data, total, limit, offset}`), `limit` per request. */
 export async function all(path, {limit = 1000, signal} = {}) {

@@ -4,7 +4,8 @@
 // into the body (`start`, `capabilities.payload_kg`, `robots[1].start`, `options.w`).
 // FieldErrors maps each path to the form control it belongs to: the bound path equal to
 // it, else the longest bound path it starts with (`start[0]` -> `start`); a message no
-// control claims goes to the form's summary. Nothing is validated here: the API is the
+// control claims goes to the form's summary. A message goes away as soon as its field is
+// changed (the next submit asks the API again). Nothing is validated here: the API is the
 // one validator, the form only shows what it says.
 
 import {h, newId} from "./dom.js";
@@ -59,6 +60,21 @@ export function cellsToText(cells) {
   return (cells || []).map(([x, y]) => `${x},${y}`).join("; ");
 }
 
+function unmark(control) {
+  control.removeAttribute("aria-invalid");
+  const ids = (control.getAttribute("aria-describedby") || "").split(" ").filter((id) => id && !id.endsWith("-error"));
+  if (ids.length) control.setAttribute("aria-describedby", ids.join(" "));
+  else control.removeAttribute("aria-describedby");
+}
+
+/** Whether a form was typed in since `watch(form)`: `form.dataset.dirty` ("true" after any input or change). */
+export function watchDirty(form) {
+  const mark = () => { form.dataset.dirty = "true"; };
+  form.addEventListener("input", mark);
+  form.addEventListener("change", mark);
+  return form;
+}
+
 export class FieldErrors {
   /** `form`: the form; its summary (role=alert) is put first in it. */
   constructor(form) {
@@ -66,6 +82,7 @@ export class FieldErrors {
     this.bindings = new Map();
     this.resolvers = [];
     this.shown = [];
+    this.listening = [];
     this.summary = h("div", {class: "form-errors", role: "alert", hidden: true, tabindex: "-1"});
     form.prepend(this.summary);
   }
@@ -73,6 +90,13 @@ export class FieldErrors {
   /** Messages for `path` (and paths under it) go after `container`'s content; `control` is marked invalid. */
   bind(path, container, control = null) {
     this.bindings.set(path, {container, control});
+    return this;
+  }
+
+  /** Forget every binding and resolver (a form whose parts come and go binds them again). */
+  forget() {
+    this.bindings.clear();
+    this.resolvers = [];
     return this;
   }
 
@@ -100,22 +124,30 @@ export class FieldErrors {
   }
 
   clear() {
+    for (const stop of this.listening.splice(0)) stop();
     for (const node of this.shown) node.remove();
     this.shown = [];
-    for (const control of this.form.querySelectorAll("[aria-invalid]")) {
-      control.removeAttribute("aria-invalid");
-      const ids = (control.getAttribute("aria-describedby") || "").split(" ").filter((id) => !id.endsWith("-error"));
-      if (ids.length) control.setAttribute("aria-describedby", ids.join(" "));
-      else control.removeAttribute("aria-describedby");
-    }
+    for (const control of this.form.querySelectorAll("[aria-invalid]")) unmark(control);
     this.summary.hidden = true;
     this.summary.replaceChildren();
+  }
+
+  /** The field of `control` was changed: its messages go; the summary goes with the last one. */
+  fixed(control, notes) {
+    for (const note of notes) note.remove();
+    this.shown = this.shown.filter((node) => !notes.includes(node));
+    unmark(control);
+    if (!this.shown.length && !this.summary.querySelector("li")) {
+      this.summary.hidden = true;
+      this.summary.replaceChildren();
+    }
   }
 
   /** Show `error` (an ApiError, or any Error): field messages in place, the rest in the summary. */
   show(error) {
     this.clear();
     const unplaced = [];
+    const notes = new Map();  // control -> its messages
     let first = null;
     for (const {field: path, message} of error.errors || []) {
       const target = this.locate(path || "");
@@ -132,7 +164,24 @@ export class FieldErrors {
         const described = target.control.getAttribute("aria-describedby");
         target.control.setAttribute("aria-describedby", described ? `${described} ${id}` : id);
         first = first || target.control;
+        notes.set(target.control, [...(notes.get(target.control) || []), note]);
       }
+    }
+    for (const [control, mine] of notes) {
+      // The container holds the field's other controls (a cell's x and y, a profile row's value):
+      // a change to any of them fixes the field.
+      const container = mine[0].parentNode;
+      const stop = () => {
+        container.removeEventListener("input", onChange);
+        container.removeEventListener("change", onChange);
+      };
+      const onChange = () => {
+        stop();
+        this.fixed(control, mine);
+      };
+      container.addEventListener("input", onChange);
+      container.addEventListener("change", onChange);
+      this.listening.push(stop);
     }
     const title = error.name === "ApiError" ? (error.problem.title || "The request was refused") : "Something went wrong";
     const placed = (error.errors || []).length - unplaced.length;

@@ -4,10 +4,12 @@
 //   #/sites/ID    one site: the map editor, robots, tasks, plans
 //   #/plans/ID    one plan: live status, heatmap, votes, assignment, Gantt chart, replay, re-plan
 //
-// The key is kept in sessionStorage. `GET /v1/health` says whether the API needs one
-// (`auth`); `GET /v1/keys/me` checks it and gives the name and role shown in the header.
+// The key is remembered by this browser (localStorage, api.js) until "Sign out": every tab
+// uses it, and a sign-in or sign-out in one tab is followed by the others (the storage
+// event). `GET /v1/health` says whether the API needs one (`auth`); `GET /v1/keys/me`
+// checks it and gives the name and role shown in the header.
 
-import {get, getKey, setKey} from "./api.js";
+import {KEY, get, getKey, setKey} from "./api.js";
 import {announce, clear, h} from "./dom.js";
 import {field, input} from "./forms.js";
 import {renderPlan} from "./views/plan.js";
@@ -20,7 +22,7 @@ const ROUTES = [
   [/^#\/plans\/(\d+)$/, renderPlan, "Plan"],
 ];
 
-const state = {auth: "on", caller: null, message: "", navigation: 0, cleanups: []};
+const state = {auth: "on", caller: null, message: "", refused: false, navigation: 0, cleanups: []};
 
 function main() {
   return document.getElementById("main");
@@ -52,15 +54,17 @@ function renderSession() {
       h("span", {class: `role role-${caller.role}`, title: "role of this key"}, caller.role)];
   const parts = [h("p", {class: "who-line", "data-testid": "caller"}, who)];
   if (state.auth !== "off") {
-    parts.push(h("button", {type: "button", class: "secondary small", onclick: () => signOut("")}, "Forget key"));
+    parts.push(h("button", {type: "button", class: "secondary small", title: "Forget the key in this browser (every tab)",
+      onclick: () => signOut("You are signed out: this browser no longer keeps the key.")}, "Sign out"));
   }
   box.replaceChildren(...parts);
 }
 
-function signOut(message) {
+function signOut(message, refused = false) {
   setKey("");
   state.caller = null;
   state.message = message;
+  state.refused = refused;
   renderSession();
   route();
 }
@@ -71,6 +75,7 @@ async function identify() {
     state.message = "";
   } catch (error) {
     state.caller = null;
+    state.refused = true;
     if (error.status === 401) {
       setKey("");
       state.message = `The API refused the key: ${error.problem.detail || error.summary}`;
@@ -82,9 +87,11 @@ async function identify() {
 
 function renderSignIn(container) {
   const key = input({type: "password", name: "key", autocomplete: "off", spellcheck: "false", required: true});
-  const keyField = field("API key", key, {hint: "Create one with: hvbta keys create --name me --role manager. It is kept in this tab only (sessionStorage)."});
-  const message = h("p", {class: "field-error", id: "key-error", hidden: !state.message}, state.message);
-  if (state.message) {
+  const keyField = field("API key", key, {hint: "Create one with: hvbta keys create --name me --role manager. "
+    + "This browser remembers it (every tab) until you sign out."});
+  const refused = Boolean(state.message) && state.refused;
+  const message = h("p", {class: refused ? "field-error" : "muted", id: "key-error", hidden: !state.message}, state.message);
+  if (refused) {
     key.setAttribute("aria-invalid", "true");
     key.setAttribute("aria-describedby", `${key.getAttribute("aria-describedby")} key-error`);
   }
@@ -107,7 +114,7 @@ function renderSignIn(container) {
   document.title = "Sign in · HVBTA";
   // On the first page load focus stays at the top (the skip link comes first); later, the
   // key field gets it after a refusal, the heading after signing out.
-  if (state.message) key.focus();
+  if (refused) key.focus();
   else if (state.navigation > 1) container.querySelector("h1").focus();
 }
 
@@ -178,10 +185,22 @@ export function errorView(error) {
 
 window.addEventListener("hvbta:unauthorized", (event) => {
   if (!state.caller) return;
-  signOut(`The API refused the key: ${event.detail.problem.detail || event.detail.summary}`);
+  signOut(`The API refused the key: ${event.detail.problem.detail || event.detail.summary}`, true);
 });
 
 window.addEventListener("hashchange", () => route());
+
+// Another tab of this browser signed in or out: follow it.
+window.addEventListener("storage", async (event) => {
+  if (event.key !== KEY && event.key !== null) return;
+  if (!getKey()) {
+    if (state.caller && state.auth !== "off") signOut("You were signed out in another tab.");
+    return;
+  }
+  await identify();
+  renderSession();
+  route();
+});
 
 // The skip link must not change the hash (the router owns it): it only moves focus.
 document.querySelector(".skip-link").addEventListener("click", (event) => {

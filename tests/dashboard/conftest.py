@@ -33,7 +33,7 @@ WORKER = {"heartbeat_seconds": 0.5, "heartbeat_timeout_seconds": 15.0, "progress
 
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                  "--no-first-run"]
-DESKTOP = {"width": 1280, "height": 900}
+DESKTOP = {"width": 1440, "height": 900}
 PHONE = {"width": 390, "height": 844}
 WAIT_MS = 60_000
 DOCS = ROOT / "docs"
@@ -161,10 +161,16 @@ def phone_ui(browser: Any, server: Server) -> Iterator[Ui]:
 
 @pytest.fixture
 def screenshot() -> Callable[[Any, str], None]:
-    """``screenshot(page, name)`` writes docs/dashboard-<name>.png when HVBTA_DOCS_SCREENSHOTS=1."""
+    """``screenshot(page or locator, name)`` writes docs/dashboard-<name>.png when HVBTA_DOCS_SCREENSHOTS=1
+    (a locator: that element only; a page: the whole page, or the first screen with ``full_page=False``)."""
 
-    def take(page: Any, name: str, full_page: bool = True) -> None:
-        if WRITE_DOCS:
-            page.screenshot(path=str(DOCS / f"dashboard-{name}.png"), full_page=full_page)
+    def take(target: Any, name: str, full_page: bool = True) -> None:
+        if not WRITE_DOCS:
+            return
+        path = str(DOCS / f"dashboard-{name}.png")
+        if hasattr(target, "goto"):
+            target.screenshot(path=path, full_page=full_page)
+        else:
+            target.screenshot(path=path)
 
     return take

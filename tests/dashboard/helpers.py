@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import json
+import time
 from typing import Any
+
+from tests.conftest import ROOT
 
 WAIT_MS = 60_000
 
@@ -74,3 +78,31 @@ def wait_for_status(page: Any, status: str, timeout: float = WAIT_MS) -> None:
     page.locator(f'[data-testid="plan-status"] .badge.status-{status}').wait_for(timeout=timeout)
     if status in ("succeeded", "failed", "cancelled"):
         page.locator(f'.results[data-ready="{status}"]').wait_for(timeout=timeout, state="attached")
+
+
+def planned(server: Any, key: str, doc: dict, options: dict | None = None) -> tuple[dict, dict]:
+    """Import ``doc`` as a site of ``key`` and plan it through the API; waits for the plan to succeed."""
+    site = server.post("/v1/sites/import", key, doc)
+    plan = server.post(f"/v1/sites/{site['id']}/plans", key, {"options": options or {}})
+    deadline = time.monotonic() + WAIT_MS / 1000
+    while (status := server.get(f"/v1/plans/{plan['id']}", key)["status"]) != "succeeded":
+        assert status in ("queued", "running") and time.monotonic() < deadline, f"the plan is {status}"
+        time.sleep(0.05)
+    return site, plan
+
+
+def construction(*, step_s: float | None = None, storey: bool = False) -> dict:
+    """The bundled 30-robot × 60-task site; ``step_s`` sets the step length; ``storey`` stacks a task on another's cell."""
+    doc = json.loads((ROOT / "app" / "engine" / "data" / "construction-30x60.json").read_text())
+    if step_s is not None:
+        doc["site"]["step_s"] = step_s
+    if storey:
+        below = next(t for t in doc["tasks"] if t["name"] == "Place roof cassette M001")
+        doc["tasks"].append({**below, "name": "Place roof cassette M001 storey 2", "depends_on": [below["name"]]})
+    return doc
+
+
+def no_page_overflow(page: Any, width: int) -> None:
+    """Nothing on the page is wider than the screen (tables and charts scroll in their own boxes)."""
+    scroll = page.evaluate("document.documentElement.scrollWidth")
+    assert scroll <= width, f"the page is {scroll} px wide on a {width} px screen"

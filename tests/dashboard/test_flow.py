@@ -60,7 +60,12 @@ def test_new_user_builds_a_site_and_plans_it(ui: Ui, server: Server, screenshot)
     page.locator("tr[data-task=T2]").wait_for()
     assert page.locator("svg.site-map g.robot").count() == 2
     assert page.locator("svg.site-map g.task").count() == 2
+    assert page.locator("svg.site-map line.dependency").count() == 0  # arrows only for the selected task
+    page.get_by_text("Names on the map").click()
+    page.locator(".map-key button[data-task=T2]").click()  # selects T2 and opens it
     assert page.locator("svg.site-map line.dependency").count() == 1
+    assert page.locator("form[data-form=task] h2").inner_text() == "Task T2"
+    page.locator("form[data-form=task]").get_by_role("button", name="Cancel").click()
     robots = server.get(f"/v1/sites/{site_id}/robots", key)["data"]
     assert [(r["name"], r["start"], r["capabilities"]) for r in robots] == [
         ("R1", [0, 0], {"payload_kg": 500}), ("R2", [7, 5], {"payload_kg": 100})]
@@ -111,8 +116,8 @@ def test_new_user_builds_a_site_and_plans_it(ui: Ui, server: Server, screenshot)
     methods = page.locator("table.methods tbody tr")
     assert methods.count() == 6
     hybrid = result["votes"]["rounds"][0]["hybrid"]
-    agree = sum(m["winner"] == hybrid["winner"] for m in result["votes"]["rounds"][0]["methods"].values())
-    assert f"({agree} of 6 methods)" in page.locator("section", has_text="Hybrid agreement").last.inner_text()
+    agree = len(hybrid["agreeing"])
+    assert f"({agree} of 6 methods rank it first or tied first)" in page.locator("section", has_text="Hybrid agreement").last.inner_text()
     metrics = page.locator("section", has=page.get_by_role("heading", name="Metrics"))
     assert f"Makespan (steps){result['metrics']['makespan']}" in metrics.inner_text().replace("\n", "")
     screenshot(page, "plan")
@@ -131,8 +136,10 @@ def test_new_user_builds_a_site_and_plans_it(ui: Ui, server: Server, screenshot)
     replan = page.locator("form.replan-form")
     replan.get_by_label(re.compile(r"Time step \(0–")).fill(str(t1["end"]))
     assert "done T1" in replan.locator(".replan-summary").inner_text()
-    assert "task-done" in replan.locator("svg.site-map g.task[data-task=T1]").get_attribute("class")
-    assert "task-todo" in replan.locator("svg.site-map g.task[data-task=T2]").get_attribute("class")
+    plan_map = page.locator(".plan-map svg.site-map")  # the plan map shows that step
+    assert "task-done" in plan_map.locator("g.task[data-task=T1]").get_attribute("class")
+    assert "task-waiting" in plan_map.locator("g.task[data-task=T2]").get_attribute("class")
+    assert page.locator(".plan-map input[type=range]").input_value() == str(t1["end"])
     replan.get_by_role("button", name="Re-plan from this step").click()
     page.wait_for_url(re.compile(rf"#/plans/(?!{plan_id}$)\d+$"))
     wait_for_status(page, "succeeded")

@@ -68,13 +68,13 @@ def test_the_site_page_shows_changes_made_elsewhere(ui: Ui, server: Server):
     server.post(f"{base}/robots", key, {"name": "far-away", "start": [5, 3]})
     page.locator("tr[data-robot=far-away]").wait_for(timeout=20_000)
     assert page.locator('svg.site-map g.robot[data-robot="far-away"]').count() == 1
-    assert "revision 2" in page.locator(".meta").inner_text()
+    assert "version 2" in page.locator(".meta").inner_text()
 
     page.get_by_role("button", name="Add a robot").click()
     form = page.locator("form[data-form=robot]")
     form.get_by_label("Name", exact=True).fill("typed-here")
     server.post(f"{base}/tasks", key, {"name": "T-elsewhere", "location": [2, 2]})
-    page.locator("#notice").get_by_text("This site was changed elsewhere (revision 3)").wait_for(timeout=20_000)
+    page.locator("#notice").get_by_text("This site was changed elsewhere (version 3)").wait_for(timeout=20_000)
     assert form.get_by_label("Name", exact=True).input_value() == "typed-here"
     assert page.locator("tr[data-task=T-elsewhere]").count() == 0  # not redrawn under the open form
     form.get_by_role("button", name="Cancel").click()

@@ -1,4 +1,5 @@
-"""The API key and its role; 401 and 404 said clearly; a server with HVBTA_AUTH=off needs no key."""
+"""The API key and its role: remembered per browser (every tab) with a visible sign-out; 401 and 404 said
+clearly; a server with HVBTA_AUTH=off needs no key."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from tests.dashboard.conftest import DESKTOP, Server, Ui, make_ui, start_server
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
-def test_key_lives_in_session_storage_and_shows_the_role(ui: Ui, server: Server):
+def test_the_key_is_remembered_per_browser_with_a_visible_sign_out(ui: Ui, server: Server, screenshot):
     page = ui.page
     ui.open()
     page.get_by_role("heading", name="Sign in").wait_for()
@@ -23,14 +24,26 @@ def test_key_lives_in_session_storage_and_shows_the_role(ui: Ui, server: Server)
     ui.sign_in(key)
     caller = page.get_by_test_id("caller")
     assert caller.inner_text().split() == ["Signed", "in", "as", "site", "office", "admin"]
-    assert page.evaluate("sessionStorage.getItem('hvbta.apiKey')") == key
-    assert page.evaluate("localStorage.length") == 0
+    assert page.evaluate("localStorage.getItem('hvbta.apiKey')") == key
+    assert page.evaluate("sessionStorage.length") == 0
     page.get_by_role("region", name="Site list").wait_for()  # (a reload would abort the list's request)
     page.reload()
-    page.get_by_test_id("caller").wait_for()  # the tab keeps it across reloads
-    page.get_by_role("button", name="Forget key").click()
+    page.get_by_test_id("caller").wait_for()  # kept across reloads
+    second = page.context.new_page()  # a second tab of the browser: signed in without asking
+    second.goto(f"{ui.base}/#/")
+    second.get_by_test_id("caller").wait_for()
+    assert "site office" in second.get_by_test_id("caller").inner_text()
+    sign_out = page.get_by_role("button", name="Sign out")
+    assert sign_out.is_visible()
+    sign_out.click()
     page.get_by_role("heading", name="Sign in").wait_for()
-    assert page.evaluate("sessionStorage.getItem('hvbta.apiKey')") is None
+    assert "You are signed out" in page.locator("#key-error").inner_text()
+    assert page.get_by_label("API key").get_attribute("aria-invalid") is None  # a sign-out is not an error
+    assert page.evaluate("localStorage.getItem('hvbta.apiKey')") is None
+    second.get_by_role("heading", name="Sign in").wait_for()  # the other tab follows
+    assert "signed out in another tab" in second.locator("#key-error").inner_text()
+    screenshot(second, "sign-in", full_page=False)
+    second.close()
 
 
 def test_a_wrong_key_is_refused_with_the_api_message(ui: Ui, server: Server):
@@ -45,7 +58,7 @@ def test_a_wrong_key_is_refused_with_the_api_message(ui: Ui, server: Server):
     key_input = page.get_by_label("API key")
     assert key_input.get_attribute("aria-invalid") == "true"
     assert "key-error" in key_input.get_attribute("aria-describedby").split()
-    assert page.evaluate("sessionStorage.getItem('hvbta.apiKey')") is None
+    assert page.evaluate("localStorage.getItem('hvbta.apiKey')") is None
 
 
 def test_a_revoked_key_signs_out_on_the_next_request(ui: Ui, server: Server):
@@ -96,6 +109,6 @@ def test_auth_off_needs_no_key(browser: Any, open_server: Server):
         caller = page.get_by_test_id("caller")
         caller.wait_for()
         assert "No key needed (HVBTA_AUTH=off)" in caller.inner_text() and "admin" in caller.inner_text()
-        assert page.get_by_role("button", name="Forget key").count() == 0
+        assert page.get_by_role("button", name="Sign out").count() == 0
         page.get_by_role("heading", name="Sites", level=1).wait_for()
-        assert page.evaluate("sessionStorage.length") == 0
+        assert page.evaluate("localStorage.length") == 0

@@ -1,4 +1,8 @@
 // #/ — the caller's sites: list, create (form), upload (scenario document or MovingAI .map), delete.
+//
+// The list is `GET /v1/dashboard/sites`: per site its grid, numbers of obstacles, robots and
+// tasks, the latest plan (status, link) and the owner (the name of the key that made it),
+// a page of 50 at a time.
 
 import {del, get, post} from "../api.js";
 import {announce, h, scroller, when} from "../dom.js";
@@ -27,12 +31,17 @@ export async function parseScenario(fileName, text) {
 }
 
 function siteRow(site, onDelete) {
-  const name = h("a", {href: `#/sites/${site.id}`}, site.name);
+  const last = site.last_plan;
   return h("tr", {"data-site": site.id},
-    h("th", {scope: "row"}, name),
+    h("th", {scope: "row"}, h("a", {href: `#/sites/${site.id}`}, site.name)),
     h("td", {}, `${site.width} × ${site.height}`),
-    h("td", {class: "num"}, String(site.obstacles.length)),
-    h("td", {class: "num"}, String(site.revision)),
+    h("td", {class: "num"}, String(site.robots)),
+    h("td", {class: "num"}, String(site.tasks)),
+    h("td", {class: "num"}, String(site.obstacles)),
+    h("td", {}, last ? [h("a", {href: `#/plans/${last.id}`}, `Plan ${last.id}`), " ",
+      h("span", {class: `badge status-${last.status}`}, last.status), h("span", {class: "muted"}, ` ${when(last.finished_at || last.created_at)}`)]
+      : h("span", {class: "muted"}, "none yet")),
+    h("td", {}, site.owner || "—"),
     h("td", {}, when(site.updated_at)),
     h("td", {}, h("button", {type: "button", class: "link danger", "aria-label": `Delete site ${site.name}`,
       onclick: () => onDelete(site)}, "Delete")));
@@ -124,9 +133,10 @@ export async function renderSites(container, ctx) {
   const body = h("tbody");
   const status = h("p", {class: "muted", "aria-live": "polite"});
   const more = h("div", {class: "pager"});
-  const table = h("table", {class: "data"},
+  const columns = ["Name", "Grid", "Robots", "Tasks", "Obstacles", "Latest plan", "Owner", "Changed", "Actions"];
+  const table = h("table", {class: "data sites"},
     h("caption", {class: "visually-hidden"}, "Your sites"),
-    h("thead", {}, h("tr", {}, ["Name", "Grid", "Obstacles", "Revision", "Updated", "Actions"].map((c) => h("th", {scope: "col"}, c)))),
+    h("thead", {}, h("tr", {}, columns.map((c) => h("th", {scope: "col"}, c)))),
     body);
 
   async function remove(site) {
@@ -143,7 +153,7 @@ export async function renderSites(container, ctx) {
   }
 
   async function load(from) {
-    const page = await get(`/sites?limit=${PAGE}&offset=${from}`);
+    const page = await get(`/dashboard/sites?limit=${PAGE}&offset=${from}`);
     if (!ctx.alive()) return;
     offset = from;
     body.replaceChildren(...page.data.map((site) => siteRow(site, remove)));
