@@ -161,14 +161,16 @@ def command(sizes: str | None, seeds: str | None, layout: str, free_text_share: 
     methods = parse_methods(methods_text) if methods_text is not None else list(METHODS)
     check_out_dir(out)
     fake_llm = _server_module() if llm else None
-    show = fmt == "table" and sys.stderr.isatty()
 
     from app.bench.eval_report import summary_rows, summary_table, write_outputs
+    from app.cli.progress import Progress
 
     started = time.perf_counter()
     load_before = os.getloadavg()
-    runs, llm_rows = _run_grid(size_list, seed_list, layout, free_text_share, methods, planner, time_limit,
-                               fake_llm, show)
+    plans = len(size_list) * len(seed_list) * (len(methods) + (1 if fake_llm is not None else 0))
+    with Progress("bench eval", total=plans, unit="plans") as show:  # one bar on a terminal's stderr
+        runs, llm_rows = _run_grid(size_list, seed_list, layout, free_text_share, methods, planner, time_limit,
+                                   fake_llm, show)
     elapsed = time.perf_counter() - started
     meta = {"command": _command_line(click.get_current_context()), "sizes": [f"{r}x{t}" for r, t in size_list], "seeds": seed_list,
             "layout": layout, "free_text_share": free_text_share, "planner": planner, "time_limit_s": time_limit,
@@ -186,7 +188,7 @@ def command(sizes: str | None, seeds: str | None, layout: str, free_text_share: 
 
 
 def _run_grid(size_list: list[tuple[int, int]], seed_list: list[int], layout: str, free_text_share: float,
-              methods: list[str], planner: str, time_limit: float, fake_llm: Any, show: bool
+              methods: list[str], planner: str, time_limit: float, fake_llm: Any, show: Any
               ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     from app.engine.evaluation import llm_effect, ratio_to_best_total, run_method
     from app.engine.profiles import load_scenario
@@ -207,21 +209,21 @@ def _run_grid(size_list: list[tuple[int, int]], seed_list: list[int], layout: st
                 plans: dict[str, Any] = {}
                 rows: dict[str, dict[str, Any]] = {}
                 for method in methods:
-                    if show:
-                        click.echo(f"  … {r}x{t} seed {seed}: {method}", err=True)
+                    show.note(f"{r}x{t} seed {seed}: {method}")
                     run = run_method(scenario, method, seed=seed, path_options=path_options)
                     plans[method], rows[method] = run.plan, run.row
+                    show.advance()
                 # the whole run's common reference: the best total of the compared methods (same matrix)
                 best = ratio_to_best_total({m: row["total_suitability"] for m, row in rows.items()})
                 for method, row in rows.items():
                     runs.append({**base, "llm": "off", **_with_best(row, best[method])})
                 if server is None:
                     continue
-                if show:
-                    click.echo(f"  … {r}x{t} seed {seed}: hybrid with the LLM stage", err=True)
+                show.note(f"{r}x{t} seed {seed}: hybrid with the LLM stage")
                 stage, adjudicator = _hooks(server)
                 run = run_method(scenario, "hybrid", seed=seed, path_options=path_options, llm=stage,
                                  adjudicator=adjudicator)
+                show.advance()
                 # its matrix holds the LLM's scores: not comparable with the LLM-off methods' best total
                 runs.append({**base, "llm": "on", **_with_best(run.row, None)})
                 effect = llm_effect(scenario, plans["hybrid"], run.plan)

@@ -7,6 +7,7 @@ names ``module:attribute`` of a click command.
 
 from __future__ import annotations
 
+import difflib
 import importlib
 
 import click
@@ -36,7 +37,19 @@ BENCHMARKS: dict[str, str] = {
 }
 
 
-class LazyGroup(click.Group):
+class SuggestingGroup(click.Group):
+    """A click group that answers a mistyped command with the near ones (``Did you mean 'plan'?``)."""
+
+    def resolve_command(self, ctx: click.Context, args: list[str]) -> tuple[str | None, click.Command | None, list[str]]:
+        name = args[0] if args else ""
+        if name and not name.startswith("-") and self.get_command(ctx, name) is None:
+            near = difflib.get_close_matches(name, self.list_commands(ctx), n=3, cutoff=0.5)
+            hint = f" Did you mean {' or '.join(repr(n) for n in near)}?" if near else ""
+            ctx.fail(f"No such command {name!r}.{hint} Commands: {', '.join(self.list_commands(ctx))}.")
+        return super().resolve_command(ctx, args)
+
+
+class LazyGroup(SuggestingGroup):
     """A click group whose subcommands are imported when first used."""
 
     def __init__(self, *args, lazy: dict[str, str], **kwargs):

@@ -2,9 +2,27 @@
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import click
 
 from app.config import get_settings
+
+
+@contextmanager
+def quiet_alembic() -> Iterator[None]:
+    """Alembic's INFO lines (one per migration step, and its context) only at DEBUG: at INFO a
+    start-up says nothing about migrating unless something goes wrong."""
+    logger = logging.getLogger("alembic")
+    before = logger.level
+    if not logging.getLogger().isEnabledFor(logging.DEBUG):
+        logger.setLevel(logging.WARNING)
+    try:
+        yield
+    finally:
+        logger.setLevel(before)
 
 
 def ensure_schema(migrate: bool | None = None) -> None:
@@ -18,7 +36,8 @@ def ensure_schema(migrate: bool | None = None) -> None:
     settings = get_settings()
     if settings.is_sqlite if migrate is None else migrate:
         try:
-            upgrade(settings.effective_database_url)
+            with quiet_alembic():
+                upgrade(settings.effective_database_url)
         except Exception as exc:  # noqa: BLE001
             raise click.ClickException(f"cannot migrate the database: {type(exc).__name__}: {exc}") from None
         return
@@ -46,7 +65,8 @@ def migrate(revision: str) -> None:
     settings = get_settings()
     url = settings.effective_database_url
     try:
-        upgrade(url, revision)
+        with quiet_alembic():
+            upgrade(url, revision)
     except CommandError as exc:
         raise click.ClickException(f"--revision: {exc}") from None
     except Exception as exc:  # noqa: BLE001

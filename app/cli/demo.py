@@ -135,13 +135,13 @@ def summary(site: dict[str, Any], document: dict[str, Any], plan: dict[str, Any]
 @click.option("--port", type=click.IntRange(1, 65535), default=None, help="Port of the API (default HVBTA_PORT, 8000).")
 @click.option("--viewer-port", type=click.IntRange(1, 65535), default=None,
               help="Port of the viewer (default HVBTA_VIEWER_PORT, 8080).")
-@click.option("--viewer/--no-viewer", default=True, show_default=True, help="Also run `hvbta viewer` (when installed).")
+@click.option("--viewer/--no-viewer", default=True, show_default=True, help="Also run `hvbta viewer`.")
 @click.option("--time-limit", type=click.FloatRange(0.1, 3600), default=30.0, show_default=True,
               help="Seconds for each plan's path stage.")
-@click.pass_context
-def demo(ctx: click.Context, data_dir: Path | None, host: str, port: int | None, viewer_port: int | None,
+def demo(data_dir: Path | None, host: str, port: int | None, viewer_port: int | None,
          viewer: bool, time_limit: float) -> None:
     """Run the quickstart: API, worker and viewer on the embedded default, two plans, their summary."""
+    from app.cli.db import quiet_alembic
     from app.cli.serve import children, viewer_wanted
     from app.cli.worker import quiet_huey, settings_or_exit
     from app.db import migrate
@@ -169,13 +169,14 @@ def demo(ctx: click.Context, data_dir: Path | None, host: str, port: int | None,
 
     try:
         data.mkdir(parents=True, exist_ok=True)
-        migrate(settings.effective_database_url)
+        with quiet_alembic():
+            migrate(settings.effective_database_url)
     except Exception as exc:  # noqa: BLE001
         raise click.ClickException(f"cannot prepare the demo database in {data}: {type(exc).__name__}: {exc}") from None
     problem = port_problem(host, port)
     if problem:
         raise click.ClickException(f"{problem}: choose another with --port")
-    start_viewer, viewer_note = viewer_wanted(ctx, settings, viewer)
+    start_viewer, viewer_note = viewer_wanted(settings, viewer)
 
     say = click.echo
     say(f"HVBTA demo: embedded SQLite database and huey queue in {data} (no API keys: this machine only)")

@@ -6,10 +6,11 @@ import json
 
 import click
 
+from app.cli import SuggestingGroup
 from app.cli.db import ensure_schema
 
 
-@click.group()
+@click.group(cls=SuggestingGroup)
 def keys() -> None:
     """API keys (roles: admin, manager)."""
 

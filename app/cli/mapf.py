@@ -14,9 +14,22 @@ from typing import Any
 
 import click
 
+from app.cli import SuggestingGroup
 from app.cli.paths import OutputFile
+from app.cli.progress import Progress
 
 EXIT_TIMEOUT, EXIT_INFEASIBLE = 3, 4
+
+
+def _scenario_document(file: str) -> bool:
+    """Whether ``file`` is an HVBTA scenario document (a site with robots and tasks), not a MAPF instance."""
+    from app.engine.mapf.formats import load_structured
+
+    try:
+        data = load_structured(Path(file).read_text(encoding="utf-8"), file)
+    except Exception:  # noqa: BLE001 - not readable as JSON or YAML: not a scenario either
+        return False
+    return isinstance(data, dict) and isinstance(data.get("site"), dict) and ("robots" in data or "tasks" in data)
 
 
 def _load(file: str, scen: str | None, agents: int | None):
@@ -26,6 +39,10 @@ def _load(file: str, scen: str | None, agents: int | None):
     try:
         return load_instance(file, scen=scen, agents=agents)
     except FormatError as exc:
+        if _scenario_document(file):
+            raise click.BadParameter(f"{file} is a scenario document (a site with robots and tasks), not a MAPF instance: "
+                                     f"plan it with `hvbta plan {file}` (assignment and paths), or give a "
+                                     "libMultiRobotPlanning YAML or a MovingAI .map with --scen", param_hint="FILE") from None
         raise click.BadParameter(str(exc), param_hint="FILE / --scen / --agents") from None
 
 
@@ -64,7 +81,7 @@ def _yaml(data: dict) -> str:
     return yaml12.dump(data, sort_keys=False, default_flow_style=None, width=120)
 
 
-@click.group()
+@click.group(cls=SuggestingGroup)
 def mapf() -> None:
     """Multi-agent path finding: optimal CBS, bounded-suboptimal ECBS, and an independent checker."""
 
@@ -83,7 +100,7 @@ def mapf() -> None:
 @click.option("--format", "fmt", type=click.Choice(["json", "yaml"]), default="json", show_default=True)
 @click.option("--schedule", "schedule_file", type=OutputFile(),
               help="Also write the libMultiRobotPlanning schedule here (.yaml or .json).")
-@click.option("--quiet", is_flag=True, help="No progress lines on the terminal.")
+@click.option("--quiet", is_flag=True, help="No progress bar on the terminal.")
 def solve(file, scen, agents, algo, w, time_limit, node_limit, option_pairs, fmt, schedule_file, quiet) -> None:
     """Solve FILE (libMultiRobotPlanning YAML, or a MovingAI .map with --scen) and print the result."""
     from app.config import get_settings
@@ -93,18 +110,15 @@ def solve(file, scen, agents, algo, w, time_limit, node_limit, option_pairs, fmt
     inst = _load(file, scen, agents)
     options = _parse_options(option_pairs)
     limit = time_limit if time_limit is not None else get_settings().plan_time_limit_seconds
-    show = not quiet and fmt != "json" and sys.stderr.isatty()
 
     def progress(info: dict) -> None:
-        click.echo(
-            f"  {info['elapsed_s']:7.1f} s  expanded {info['nodes_expanded']:>7}  open {info['open']:>7}  "
-            f"lower bound {info['lower_bound']}",
-            err=True,
-        )
+        bar.fraction(info["elapsed_s"] / limit, f"{info['nodes_expanded']:,} nodes expanded · {info['open']:,} open · "
+                                                f"lower bound {info['lower_bound']}")
 
     try:
-        result = run(inst.grid, inst.starts, inst.goals, algo=algo, w=w, time_limit_s=limit, node_limit=node_limit,
-                     options=options, names=inst.names, progress=progress if show else None)
+        with Progress(f"{algo} (time limit {limit:g} s)", total=None, enabled=False if quiet else None) as bar:
+            result = run(inst.grid, inst.starts, inst.goals, algo=algo, w=w, time_limit_s=limit, node_limit=node_limit,
+                         options=options, names=inst.names, progress=progress if bar.enabled else None)
     except MapfInputError as exc:
         raise click.BadParameter(str(exc), param_hint="--option" if str(exc).startswith("options") else "FILE") from None
     click.echo(result.dumps(fmt))

@@ -1,7 +1,8 @@
 """``hvbta plan SCENARIO``: the whole pipeline offline — suitability, votes, assignment, paths.
 
 Prints the plan result document (``--format json``, the same document the API serves) or
-a readable summary (``--format table``, with progress on a terminal). Exit codes: 0 the
+a readable summary (``--format table``); a progress bar on stderr when it is a terminal
+(whatever the format, and with ``--out``). Exit codes: 0 the
 plan succeeded, 1 it failed (no paths for a round: the document is still written, the
 reason goes to stderr), 2 bad input (the message names the option, the field or the
 ``HVBTA_*`` variable).
@@ -22,6 +23,7 @@ from pydantic import ValidationError
 
 from app.cli.inputs import options_from, scenario_from_file
 from app.cli.paths import OutputFile
+from app.cli.progress import Progress, pipeline_text
 from app.engine.assignment import DECISIONS
 from app.engine.llm import report_summary
 from app.engine.pipeline import PlanOptions, PlanResult, run_plan
@@ -85,17 +87,6 @@ def table(result: PlanResult) -> str:
     return "\n".join(lines)
 
 
-def _progress_printer() -> Any:
-    def show(event: dict[str, Any]) -> None:
-        where = event["stage"]
-        if "round" in event:
-            where += f" round {event['round'] + 1}/{event['rounds']}"
-        click.echo(f"\r{event['fraction'] * 100:5.1f}%  {where:<40}", err=True, nl=False)
-        if event["stage"] == "paths" and event["event"] == "end":
-            click.echo("", err=True)
-    return show
-
-
 def _llm_hooks(settings: Any, *, enabled: bool) -> tuple[Any, Any, Any]:
     """The LLM stage, the adjudicator and the cache's database engine (all None without a model)."""
     if not enabled or not settings.llm_enabled:
@@ -152,9 +143,10 @@ def plan(scenario: str, method: str, planner: str, w: float, time_limit: float |
     options = options_from(PlanOptions, values, _OPTION_FLAGS)
     sc = scenario_from_file(scenario, max_grid_side=settings.max_grid_cells_per_side)
     stage, adjudicator, engine = _llm_hooks(settings, enabled=not no_llm)
-    show = _progress_printer() if fmt == "table" and sys.stderr.isatty() else None
     try:
-        result = run_plan(sc, options, llm=stage, adjudicator=adjudicator, progress=show)
+        with Progress("plan", total=None) as bar:  # on a terminal's stderr, whatever --format and --out
+            result = run_plan(sc, options, llm=stage, adjudicator=adjudicator,
+                              progress=(lambda event: bar.fraction(event["fraction"], pipeline_text(event))) if bar.enabled else None)
     finally:
         if engine is not None:
             engine.dispose()

@@ -11,6 +11,7 @@ from typing import Any
 import click
 from pydantic import ValidationError
 
+from app.cli import SuggestingGroup
 from app.cli.paths import OutputFile
 from app.engine.profiles import format_errors, load_scenario
 from app.engine.scenarios import KNOBS, LAYOUTS, ScenarioError, generate
@@ -45,7 +46,7 @@ def dumps_yaml(doc: dict[str, Any]) -> str:
     return yaml12.dump(doc, sort_keys=False, allow_unicode=True, width=120)
 
 
-@click.group()
+@click.group(cls=SuggestingGroup)
 def scenario() -> None:
     """Construction scenarios: sites, fleets and work packages."""
 

@@ -3,32 +3,24 @@
 With ``--plan-workers 0 --no-viewer`` it is the API alone, in this process (what the
 ``api`` service of docker-compose runs). Otherwise this process supervises children
 (:mod:`app.jobs.supervisor`): the API (``hvbta serve --plan-workers 0 --no-viewer``),
-the plan workers (``hvbta worker``) and ``hvbta viewer`` when that command exists; so
-CPU-bound planning never runs in the API's event loop. Ctrl-C or SIGTERM stops them
-all cleanly (a running plan is handed back or finished, see ``docs/jobs.md``).
+the plan workers (``hvbta worker``) and ``hvbta viewer``; so CPU-bound planning never runs
+in the API's event loop. It prints the dashboard's, the API docs' and the viewer's URLs once.
+Ctrl-C or SIGTERM stops them all cleanly (a running plan is handed back or finished, see
+``docs/jobs.md``).
 """
 
 from __future__ import annotations
 
-import logging
 import sys
 
 import click
 
 from app.config import Settings
 
-log = logging.getLogger("hvbta.serve")
 DEFAULT_API_WORKERS = 2
 """API processes of ``hvbta serve``: with two, ``hvbta bench api`` answered ×1.4–3 the requests a
 second of one on the 2-core test machine (docs/api.md, Benchmark); each has its own caches, which
 stay correct across processes (app.api.fastread)."""
-
-
-def viewer_available(ctx: click.Context) -> bool:
-    """Whether ``hvbta viewer`` exists (it lands with the viewer issue)."""
-    from app.cli import main
-
-    return main.get_command(ctx, "viewer") is not None
 
 
 def children(settings: Settings, *, host: str, port: int, workers: int, plan_workers: int,
@@ -45,20 +37,26 @@ def children(settings: Settings, *, host: str, port: int, workers: int, plan_wor
     return out
 
 
-def viewer_wanted(ctx: click.Context, settings: Settings, requested: bool) -> tuple[bool, str]:
+def viewer_wanted(settings: Settings, requested: bool) -> tuple[bool, str]:
     """``(start it, why not)``: the viewer runs when asked for, installed, and its port is free."""
     from app.jobs.supervisor import port_problem
 
     if not requested:
         return False, "not started (--no-viewer)"
-    if not viewer_available(ctx):
-        return False, "not installed yet (`hvbta viewer` lands with the viewer issue)"
     if settings.viewer_port == 0:
         return True, "on a free port (see its `hvbta viewer: serving …` line)"
     problem = port_problem(settings.viewer_host, settings.viewer_port)
     if problem:
         return False, f"not started: {problem} (set HVBTA_VIEWER_PORT)"
-    return True, f"http://{settings.viewer_host}:{settings.viewer_port}/"
+    return True, settings.effective_viewer_url or ""
+
+
+def urls_text(host: str, port: int, viewer_note: str, plan_workers: int) -> str:
+    """The lines ``hvbta serve`` prints once: where the dashboard, the API docs and the viewer are."""
+    shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else (f"[{host}]" if ":" in host else host)
+    base = f"http://{shown}:{port}"
+    return "\n".join([f"HVBTA serving with {plan_workers} plan worker(s) (Ctrl-C stops everything):",
+                      f"  Dashboard  {base}/", f"  API docs   {base}/v1/docs", f"  Viewer     {viewer_note}"])
 
 
 @click.command()
@@ -68,11 +66,10 @@ def viewer_wanted(ctx: click.Context, settings: Settings, requested: bool) -> tu
               help="API processes (2: measured faster than 1 on 2 cores, see docs/api.md).")
 @click.option("--plan-workers", type=click.IntRange(0, 64), default=None,
               help="Plan worker processes beside the API (default HVBTA_WORKER_CONCURRENCY, 1; 0: none).")
-@click.option("--viewer/--no-viewer", default=True, show_default=True, help="Also run `hvbta viewer` (when installed).")
+@click.option("--viewer/--no-viewer", default=True, show_default=True, help="Also run `hvbta viewer`.")
 @click.option("--migrate/--no-migrate", "auto_migrate", default=None,
               help="Migrate the database on start (default: yes for the embedded SQLite, no otherwise).")
-@click.pass_context
-def serve(ctx: click.Context, host: str | None, port: int | None, workers: int, plan_workers: int | None,
+def serve(host: str | None, port: int | None, workers: int, plan_workers: int | None,
           viewer: bool, auto_migrate: bool | None) -> None:
     """Serve the REST API under /v1 and the dashboard at /, with plan workers and the viewer."""
     from app.cli.db import ensure_schema
@@ -98,8 +95,8 @@ def serve(ctx: click.Context, host: str | None, port: int | None, workers: int, 
     problem = port_problem(host, port)
     if problem:
         raise click.ClickException(f"{problem}: choose another with --port or HVBTA_PORT")
-    start_viewer, viewer_note = viewer_wanted(ctx, settings, viewer)
-    log.info("serving the API on http://%s:%s/v1 with %s plan worker(s); viewer: %s", host, port, n_workers, viewer_note)
+    start_viewer, viewer_note = viewer_wanted(settings, viewer)
+    click.echo(urls_text(host, port, viewer_note, n_workers))
     supervisor = Supervisor(children(settings, host=host, port=port, workers=workers, plan_workers=n_workers,
                                      viewer=start_viewer),
                             stop_timeout=settings.shutdown_grace_seconds + 15)

@@ -85,5 +85,5 @@ def test_keyboard_and_names(ui: Ui, server: Server):
     page.keyboard.press("Tab")
     assert not page.evaluate("document.activeElement.classList.contains('score')")  # one stop only
     assert page.locator(".tooltip").is_hidden()
-    assert page.get_by_role("progressbar").count() == 1
+    assert page.get_by_role("progressbar").count() == 0  # hidden once the plan is done: the badge says it
     assert page.locator("#plan-progress").evaluate("el => el.labels[0].textContent") == "Progress"

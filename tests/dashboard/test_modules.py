@@ -176,13 +176,12 @@ def test_ties_and_the_reason_line(ui: Ui, server: Server):
 def test_obstacle_rectangles(ui: Ui, server: Server):
     got = run(ui, """
       const m = await import('/js/views/site/mapmodes.js');
-      const occupied = new Set(['1,1']);
       return {
-        add: m.toggledObstacles([[3, 3]], occupied, [0, 0], [2, 1]),
-        remove: m.toggledObstacles([[3, 3], [3, 4], [9, 9]], occupied, [3, 3], [4, 5]),
+        add: m.toggledObstacles([[3, 3], [1, 1]], [0, 0], [2, 1]),
+        remove: m.toggledObstacles([[3, 3], [3, 4], [9, 9]], [3, 3], [4, 5]),
         cells: m.rectCells([2, 1], [1, 2]),
       };
     """)
-    assert got["add"] == {"obstacles": [[3, 3], [0, 0], [1, 0], [2, 0], [0, 1], [2, 1]], "added": 5, "removed": 0, "skipped": [[1, 1]]}
-    assert got["remove"] == {"obstacles": [[9, 9]], "added": 0, "removed": 2, "skipped": []}
+    assert got["add"] == {"obstacles": [[3, 3], [1, 1], [0, 0], [1, 0], [2, 0], [0, 1], [2, 1]], "added": 5, "removed": 0}
+    assert got["remove"] == {"obstacles": [[9, 9]], "added": 0, "removed": 2}
     assert got["cells"] == [[1, 1], [2, 1], [1, 2], [2, 2]]

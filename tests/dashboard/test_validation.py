@@ -11,7 +11,14 @@ from typing import Any
 import pytest
 
 from tests.dashboard.conftest import Server, Ui
-from tests.dashboard.helpers import add_profile_row, choose_mode, click_cell, wait_for_status
+from tests.dashboard.helpers import add_profile_row, cell_point, choose_mode, click_cell, wait_for_status
+
+
+def cell_position(page, x: int, y: int, selector: str = ".plan-map svg.site-map") -> dict[str, float]:
+    """Where cell [x, y] is inside the map, for ``locator.click(position=…)``."""
+    px, py = cell_point(page, x, y, selector)
+    box = page.locator(selector).bounding_box()
+    return {"x": px - box["x"], "y": py - box["y"]}
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -154,7 +161,7 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
 
     # An obstacle under a robot: refused (409), said under the map, the site unchanged.
     ui.expect(409, base)
-    choose_mode(page, "Add or remove an obstacle")
+    choose_mode(page, "Draw obstacles")
     click_cell(page, 0, 0)
     errors = page.locator(".map-errors")
     errors.get_by_text("robots[0].start: robot 'A': start cell [0, 0] is an obstacle").wait_for()
@@ -173,19 +180,24 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
     assert w_box.locator(".field-error").inner_text().endswith("Input should be greater than or equal to 1")
     assert server.get(f"{base}/plans", key)["total"] == 0
 
-    # The re-plan form: an obstacle on a robot, and new tasks that are not JSON.
+    # The re-plan form: a new task outside the grid (at its own location field), an obstacle on a robot.
     plan_form.get_by_label("w (ECBS)").fill("")
     plan_form.get_by_role("button", name="Run a plan").click()
     wait_for_status(page, "succeeded")
     plan_id = int(page.url.rsplit("/", 1)[1])
     replan = page.locator("form.replan-form")
-    replan.get_by_label("New tasks (JSON list, optional)").fill("[{name: oops}")
-    replan.get_by_role("button", name="Re-plan from this step").click()
-    tasks_box = replan.locator(".field", has=page.get_by_label("New tasks (JSON list, optional)"))
-    tasks_box.locator(".field-error").wait_for()
-    assert "not valid JSON" in tasks_box.locator(".field-error").inner_text()
-    replan.get_by_label("New tasks (JSON list, optional)").fill("")
     ui.expect(422, f"{base}/plans")
+    replan.get_by_role("button", name="Add a task").click()
+    new_task = replan.locator("fieldset[data-new=task]")
+    new_task.locator("fieldset.cell-fields").get_by_label("x").fill("9")
+    new_task.locator("fieldset.cell-fields").get_by_label("y").fill("1")
+    replan.get_by_role("button", name="Re-plan from this step").click()
+    cell_error = new_task.locator("fieldset.cell-fields .field-error")
+    cell_error.wait_for()
+    body = {"replan": {"plan_id": plan_id, "at": 0, "changes": {"add_tasks": [{"name": "T3", "location": [9, 1]}]}}}
+    (path, message), = api_errors(server, key, "POST", f"{base}/plans", body).items()
+    assert path == "replan.changes.add_tasks[0].location" and cell_error.inner_text().endswith(message)
+    new_task.get_by_role("button", name="Remove this task").click()
     replan.get_by_label("New obstacle cells").fill("0,0")
     replan.get_by_role("button", name="Re-plan from this step").click()
     obstacle_box = replan.locator(".field", has=page.get_by_label("New obstacle cells"))
@@ -296,13 +308,18 @@ def test_more_wrong_inputs(ui: Ui, server: Server):
     want = api_errors(server, key, "POST", f"{base}/plans", {"replan": {"plan_id": plan_id, "at": -1}})
     assert at_box.locator(".field-error").inner_text().endswith(want["replan.at"])
     step.fill("0")
-    new_robots = [{"name": "D", "start": [4, 3]}]
-    replan.get_by_label("New robots (JSON list, optional)").fill(json.dumps(new_robots))
+    assert at_box.locator(".field-error").count() == 0  # fixed: its message is gone before the next try
+    replan.get_by_role("button", name="Add a robot").click()
+    new_robot = replan.locator("fieldset[data-new=robot]")
+    assert new_robot.get_by_label("Name", exact=True).input_value() == "R1"
+    new_robot.get_by_label("Name", exact=True).fill("D")
+    page.locator(".plan-map svg.site-map").click(position=cell_position(page, 4, 3))  # the map fills its start cell
+    assert new_robot.locator("fieldset.cell-fields").get_by_label("x").input_value() == "4"
     replan.get_by_role("button", name="Re-plan from this step").click()
-    robots_box = replan.locator(".field", has=page.get_by_label("New robots (JSON list, optional)"))
-    robots_box.locator(".field-error").wait_for()
+    robot_error = new_robot.locator("fieldset.cell-fields .field-error")
+    robot_error.wait_for()
     want = api_errors(server, key, "POST", f"{base}/plans",
-                      {"replan": {"plan_id": plan_id, "at": 0, "changes": {"add_robots": new_robots}}})
+                      {"replan": {"plan_id": plan_id, "at": 0, "changes": {"add_robots": [{"name": "D", "start": [4, 3]}]}}})
     (path, text), = want.items()
-    assert path.startswith("replan.changes.add_robots") and robots_box.locator(".field-error").inner_text().endswith(text)
+    assert path == "replan.changes.add_robots[0].start" and robot_error.inner_text().endswith(text)
     assert server.get(f"{base}/plans", key)["total"] == 1

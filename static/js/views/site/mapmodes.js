@@ -1,9 +1,10 @@
 // What clicking the site page's map does: inspect, place a robot or a task, draw obstacles.
 //
 // "Draw obstacles" takes a rectangle (drag, or Enter at two corners): if its first cell is
-// an obstacle the rectangle's obstacles are removed, else its free cells become obstacles
-// (cells where a robot or a task stands are left out, and the line under the map says
-// which) — one `PATCH /v1/sites/ID`, one revision, whatever the rectangle's size.
+// an obstacle the rectangle's obstacles are removed, else all its cells become obstacles —
+// one `PATCH /v1/sites/ID`, one revision, whatever the rectangle's size. The API is the
+// judge: a rectangle over a robot or a task is refused with the names of what stands there
+// (said under the map), and nothing changes.
 
 import {patch} from "../../api.js";
 import {announce, cellText, h} from "../../dom.js";
@@ -21,18 +22,17 @@ export function rectCells(from, to) {
   return cells;
 }
 
-/** The obstacles after toggling the rectangle `from`–`to` (see the module comment): `{obstacles, added, removed, skipped}`. */
-export function toggledObstacles(obstacles, occupied, from, to) {
+/** The obstacles after toggling the rectangle `from`–`to` (see the module comment): `{obstacles, added, removed}`. */
+export function toggledObstacles(obstacles, from, to) {
   const key = ([x, y]) => `${x},${y}`;
   const blocked = new Set(obstacles.map(key));
   const cells = rectCells(from, to);
   if (blocked.has(key(from))) {
     const gone = new Set(cells.map(key).filter((k) => blocked.has(k)));
-    return {obstacles: obstacles.filter((c) => !gone.has(key(c))), added: 0, removed: gone.size, skipped: []};
+    return {obstacles: obstacles.filter((c) => !gone.has(key(c))), added: 0, removed: gone.size};
   }
-  const skipped = cells.filter((c) => occupied.has(key(c)));
-  const fresh = cells.filter((c) => !blocked.has(key(c)) && !occupied.has(key(c)));
-  return {obstacles: [...obstacles, ...fresh], added: fresh.length, removed: 0, skipped};
+  const fresh = cells.filter((c) => !blocked.has(key(c)));
+  return {obstacles: [...obstacles, ...fresh], added: fresh.length, removed: 0};
 }
 
 export class MapModes {
@@ -88,22 +88,16 @@ export class MapModes {
   /** A rectangle drawn in the obstacle mode. */
   async onRect(from, to) {
     const {page} = this;
-    const {state} = page;
     this.errors.replaceChildren();
-    const occupied = new Set([...state.robots.map((r) => `${r.start[0]},${r.start[1]}`), ...state.tasks.map((t) => `${t.location[0]},${t.location[1]}`)]);
-    const change = toggledObstacles(state.site.obstacles, occupied, from, to);
+    const change = toggledObstacles(page.state.site.obstacles, from, to);
     const area = from[0] === to[0] && from[1] === to[1] ? `Cell ${cellText(from)}` : `Cells ${cellText(from)} to ${cellText(to)}`;
-    if (!change.added && !change.removed) {
-      this.errors.replaceChildren(h("p", {class: "form-errors-title"}, `${area}: nothing to change`),
-        change.skipped.length ? h("p", {}, `A robot or task stands on ${change.skipped.map(cellText).join("; ")}.`) : null);
-      return;
-    }
+    if (!change.added && !change.removed) return;
     try {
       await patch(page.base, {obstacles: change.obstacles});
-      const skipped = change.skipped.length ? ` (${change.skipped.length} cells with a robot or task left free)` : "";
-      announce(`${area}: ${change.added ? `${change.added} obstacles added` : `${change.removed} obstacles removed`}${skipped}`);
+      const done = `${area}: ${change.added ? `${change.added} obstacles added` : `${change.removed} obstacles removed`}`;
+      announce(done);
       await page.reload();
-      page.map.readout.textContent = `${area}: ${change.added ? `${change.added} obstacles added` : `${change.removed} obstacles removed`}${skipped}`;
+      page.map.readout.textContent = done;
     } catch (error) {
       if (error.status === 401) return;
       const lines = error.errors.length ? error.errors.map((e) => `${e.field}: ${e.message}`) : [error.summary];
