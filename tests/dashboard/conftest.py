@@ -97,16 +97,18 @@ class Ui:
     page: Any
     base: str
     expected: list[tuple[int, str]] = field(default_factory=list)
+    allowed: list[tuple[int, str]] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
     http_errors: list[tuple[int, str]] = field(default_factory=list)
     console_errors: list[tuple[str, str]] = field(default_factory=list)
 
-    def expect(self, status: int, path: str) -> None:
-        """An error answer ``status`` from a URL containing ``path`` is part of the test (once or more)."""
-        self.expected.append((status, path))
+    def expect(self, status: int, path: str, *, required: bool = True) -> None:
+        """An error answer ``status`` from a URL containing ``path`` is part of the test (once or more;
+        ``required=False``: it may come, as a request racing the one that signs out)."""
+        (self.expected if required else self.allowed).append((status, path))
 
     def _expected(self, status: int, url: str) -> bool:
-        return any(status == s and p in url for s, p in self.expected)
+        return any(status == s and p in url for s, p in self.expected + self.allowed)
 
     def open(self, hash_: str = "#/") -> None:
         self.page.goto(f"{self.base}/{hash_}")

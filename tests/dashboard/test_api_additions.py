@@ -120,3 +120,67 @@ def test_the_new_operations_are_in_the_openapi_document(api: Api):
     assert operations["keys-me"]["responses"]["200"]["content"]["application/json"]["schema"] == {"$ref": "#/components/schemas/Caller"}
     assert "sites-attributes" in operations
     assert "auth" in spec["components"]["schemas"]["Health"]["properties"]
+
+
+def test_dashboard_choices_are_the_engines_sets(api: Api):
+    from app.engine.assignment import DECISIONS
+    from app.engine.schedule import PLANNERS
+
+    assert api.client.get("/v1/dashboard/choices").status_code == 401
+    body = api.client.get("/v1/dashboard/choices", headers=api.key("manager", "forms")).json()
+    assert [m["value"] for m in body["methods"]] == list(DECISIONS)
+    assert body["methods"][0] == {"value": "hybrid", "label": "Hybrid"}
+    assert {"value": "majority_judgment", "label": "Majority judgment"} in body["methods"]
+    assert body["voting_methods"] == [m for m in DECISIONS if m not in ("hybrid", "optimal")]
+    assert [p["value"] for p in body["planners"]] == list(PLANNERS)
+    assert body["robot_statuses"] == ["available", "offline"]
+    assert body["task_statuses"] == ["pending", "in_progress", "done", "cancelled"]
+    assert body["plan_statuses"] == ["queued", "running", "succeeded", "failed", "cancelled"]
+
+
+def test_dashboard_site_summaries_count_and_keep_tenancy(api: Api):
+    north, south = api.key("manager", "north"), api.key("manager", "south")
+    doc = table1()
+    mine = api.client.post("/v1/sites/import", json=doc, headers=north).json()
+    empty = api.client.post("/v1/sites", json={"name": "empty", "width": 3, "height": 3}, headers=north).json()
+    theirs = api.client.post("/v1/sites", json={"name": "theirs", "width": 3, "height": 3}, headers=south).json()
+    first = api.client.post(f"/v1/sites/{mine['id']}/plans", json={}, headers=north).json()
+    latest = api.client.post(f"/v1/sites/{mine['id']}/plans", json={}, headers=north).json()
+    page = api.client.get("/v1/dashboard/sites", headers=north).json()
+    rows = {row["id"]: row for row in page["data"]}
+    assert set(rows) >= {mine["id"], empty["id"]} and theirs["id"] not in rows
+    row = rows[mine["id"]]
+    assert (row["robots"], row["tasks"], row["obstacles"], row["owner"]) == (3, 2, len(doc["site"]["obstacles"]), "north")
+    assert row["last_plan"]["id"] == latest["id"] != first["id"] and row["last_plan"]["status"] in ("queued", "running", "succeeded")
+    assert rows[empty["id"]]["last_plan"] is None and rows[empty["id"]]["robots"] == 0
+    assert page["total"] == len([r for r in api.client.get("/v1/sites?limit=1000", headers=north).json()["data"]])
+    admin = api.client.get("/v1/dashboard/sites?limit=1000", headers=api.admin).json()
+    assert {mine["id"], empty["id"], theirs["id"]} <= {r["id"] for r in admin["data"]}
+    two = api.client.get("/v1/dashboard/sites?limit=1&offset=1", headers=north).json()
+    assert len(two["data"]) == 1 and two["offset"] == 1
+    bad = api.client.get("/v1/dashboard/sites?limit=0", headers=north)
+    assert bad.status_code == 422 and bad.json()["errors"][0]["field"] == "query.limit"
+
+
+def test_viewer_token_signs_the_caller_and_a_revoked_key_gets_none(api: Api):
+    from app.viewer.tokens import claims
+
+    manager = api.key("manager", "viewer user")
+    me = api.client.get("/v1/keys/me", headers=manager).json()
+    link = api.client.post("/v1/viewer/token", headers=manager)
+    assert link.status_code == 200
+    body = link.json()
+    assert claims(body["token"]).key_id == me["key_id"]
+    assert body["url"] == f"http://127.0.0.1:8080/?token={body['token']}"
+    assert api.client.post("/v1/viewer/token").status_code == 401
+    api.client.delete(f"/v1/keys/{me['key_id']}", headers=api.admin)
+    assert api.client.post("/v1/viewer/token", headers=manager).status_code == 401
+
+
+def test_viewer_token_with_a_public_url_and_without_keys(db_url: str, tmp_path: Path):
+    for public in harness(db_url, tmp_path, viewer_url="https://viewer.example.com/hvbta"):
+        body = public.client.post("/v1/viewer/token", headers=public.key("manager", "proxied")).json()
+        assert body["url"].startswith("https://viewer.example.com/hvbta/?token=v1.")
+    for open_api in harness(db_url, tmp_path, auth="off"):
+        assert open_api.client.post("/v1/viewer/token").json() == {"url": "http://127.0.0.1:8080/", "token": None,
+                                                                   "expires_at": None}

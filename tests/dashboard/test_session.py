@@ -71,7 +71,7 @@ def test_a_revoked_key_signs_out_on_the_next_request(ui: Ui, server: Server):
     revoked = server.api.client.delete(f"/v1/keys/{key_id}", headers=server.api.admin)
     assert revoked.status_code == 204
     ui.expect(401, f"/v1/sites/{site['id']}")
-    ui.expect(401, "/v1/dashboard/choices")  # asked with the site's first requests
+    ui.expect(401, "/v1/dashboard/choices", required=False)  # asked beside the site, it may come too
     page.get_by_role("link", name="short-lived").click()
     page.locator("#key-error").get_by_text("the API key is unknown or revoked").wait_for()
     page.get_by_role("heading", name="Sign in").wait_for()

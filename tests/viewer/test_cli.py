@@ -41,6 +41,8 @@ def run(monkeypatch, tmp_path):
         ([], {"HVBTA_VIEWER_PORT": "99999"}, "HVBTA_VIEWER_PORT"),
         ([], {"HVBTA_VIEWER_PORT": "eighty"}, "HVBTA_VIEWER_PORT"),
         ([], {"HVBTA_VIEWER_POLL_SECONDS": "0"}, "HVBTA_VIEWER_POLL_SECONDS"),
+        ([], {"HVBTA_VIEWER_URL": "ftp://viewer.example.com"}, "HVBTA_VIEWER_URL"),
+        ([], {"HVBTA_VIEWER_URL": "https://viewer.example.com/?a=1"}, "HVBTA_VIEWER_URL"),
     ],
 )
 def test_bad_options_and_settings_are_named(run, args, env, needle):
