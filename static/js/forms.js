@@ -60,6 +60,35 @@ export function cellsToText(cells) {
   return (cells || []).map(([x, y]) => `${x},${y}`).join("; ");
 }
 
+/** The validator's wording in plain words (the API's message otherwise): `String should have at
+ *  least 1 character` → `must not be empty`, `Input should be greater than or equal to 1` →
+ *  `must be at least 1`. What is wrong is the API's to say; this only says it in the form's words. */
+const PLAIN = [
+  [/^String should have at least 1 character$/, () => "must not be empty"],
+  [/^String should have at least (\d+) characters$/, (n) => `needs at least ${n} characters`],
+  [/^String should have at most (\d+) characters?$/, (n) => `may have at most ${n} characters`],
+  [/^Input should be greater than or equal to (.+)$/, (n) => `must be at least ${n}`],
+  [/^Input should be less than or equal to (.+)$/, (n) => `must be at most ${n}`],
+  [/^Input should be greater than (.+)$/, (n) => `must be more than ${n}`],
+  [/^Input should be less than (.+)$/, (n) => `must be less than ${n}`],
+  [/^Input should be a valid integer.*$/, () => "must be a whole number"],
+  [/^Input should be a finite number$/, () => "must be a number (not infinite)"],
+  [/^Input should be a valid number.*$/, () => "must be a number"],
+  [/^Input should be a valid boolean.*$/, () => "must be yes or no"],
+  [/^Field required$/, () => "is required"],
+  [/^Extra inputs are not permitted$/, () => "is not a field this form can send"],
+  [/^Input should be ((?:'[^']*'(?:, | or )?)+)$/, (list) => `must be one of ${list.replace(/'/g, "").replace(/ or /g, ", ")}`],
+];
+
+export function plainMessage(message) {
+  const text = String(message ?? "");
+  for (const [pattern, say] of PLAIN) {
+    const match = text.match(pattern);
+    if (match) return say(...match.slice(1));
+  }
+  return text;
+}
+
 function unmark(control) {
   control.removeAttribute("aria-invalid");
   const ids = (control.getAttribute("aria-describedby") || "").split(" ").filter((id) => id && !id.endsWith("-error"));
@@ -152,11 +181,11 @@ export class FieldErrors {
     for (const {field: path, message} of error.errors || []) {
       const target = this.locate(path || "");
       if (!target) {
-        unplaced.push(path ? `${path}: ${message}` : message);
+        unplaced.push(path ? `${path}: ${plainMessage(message)}` : plainMessage(message));
         continue;
       }
       const id = newId("e") + "-error";
-      const note = h("p", {class: "field-error", id}, h("span", {class: "visually-hidden"}, "Error: "), message);
+      const note = h("p", {class: "field-error", id}, h("span", {class: "visually-hidden"}, "Error: "), plainMessage(message));
       target.container.append(note);
       this.shown.push(note);
       if (target.control) {

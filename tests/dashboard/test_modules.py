@@ -56,11 +56,16 @@ def test_form_values(ui: Ui, server: Server):
         numbers: ['12', ' 0.5 ', '-3', '1e3', '0.5 t', '', 'abc', '.5'].map((t) => f.numberOrText(t) ?? null),
         cells: f.cellsFromText('3,4; 5 6\\n[7, 8]\\nnine'),
         text: f.cellsToText([[1, 2], [3, 4]]),
+        plain: ['String should have at least 1 character', 'Input should be greater than or equal to 1',
+                "Input should be 'cbs' or 'ecbs'", 'Field required', "robot 'R1': start cell [2, 1] is an obstacle"]
+          .map(f.plainMessage),
       };
     """)
     assert got["numbers"] == [12, 0.5, -3, 1000, "0.5 t", None, "abc", 0.5]
     assert got["cells"] == [[3, 4], [5, 6], [7, 8], "nine"]  # the API says what is wrong with "nine"
     assert got["text"] == "1,2; 3,4"
+    assert got["plain"] == ["must not be empty", "must be at least 1", "must be one of cbs, ecbs", "is required",
+                            "robot 'R1': start cell [2, 1] is an obstacle"]  # the API's own sentences stay
 
 
 def test_plan_helpers(ui: Ui, server: Server):

@@ -23,6 +23,11 @@ def cell_position(page, x: int, y: int, selector: str = ".plan-map svg.site-map"
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
+def plain(page: Any, message: str) -> str:
+    """The API's ``message`` as the form words it (forms.js plainMessage: the validator's wording made plain)."""
+    return page.evaluate("async (m) => (await import('/js/forms.js')).plainMessage(m)", message)
+
+
 def api_errors(server: Server, key: str, method: str, path: str, body: Any) -> dict[str, str]:
     """``{field: message}`` of the API's answer to ``body`` (which must be refused)."""
     response = server.api.client.request(method, path, json=body, headers={"Authorization": f"Bearer {key}"})
@@ -45,12 +50,12 @@ def test_a_robot_on_an_obstacle_shows_the_api_message_next_to_the_start_cell(ui:
     form.get_by_role("button", name="Add robot").click()
     start = form.locator("fieldset.cell-fields")
     start.locator(".field-error").wait_for()
-    assert start.locator(".field-error").inner_text().endswith(expected)
+    assert start.locator(".field-error").inner_text().endswith(plain(page, expected))
     x = start.get_by_label("x")
     assert x.get_attribute("aria-invalid") == "true"
     assert page.evaluate("document.activeElement") == x.evaluate("el => el")  # focus moved to the field
     described = x.get_attribute("aria-describedby").split()
-    assert any(page.locator(f"#{i}").inner_text().endswith(expected) for i in described)
+    assert any(page.locator(f"#{i}").inner_text().endswith(plain(page, expected)) for i in described)
     assert "see the field marked below" in form.locator(".form-errors").inner_text()
     assert server.get(robots, key)["total"] == 0  # nothing written
     screenshot(page, "error", full_page=False)
@@ -82,8 +87,11 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
     for label, path in (("Name", "name"), ("Width (cells)", "width"), ("Height (cells)", "height"),
                         ("Cell size (m)", "cell_size_m")):
         box = form.locator(".field", has=page.get_by_label(label, exact=True))
-        assert box.locator(".field-error").inner_text().endswith(want[path])
+        assert box.locator(".field-error").inner_text().endswith(plain(page, want[path]))
         assert box.get_by_label(label, exact=True).get_attribute("aria-invalid") == "true"
+    name_box = form.locator(".field", has=page.get_by_label("Name", exact=True))
+    assert want["name"] == "String should have at least 1 character"
+    assert name_box.locator(".field-error").inner_text().endswith("must not be empty")  # plain words, not the validator's
     form.get_by_label("Name").fill("wrong")
     form.get_by_label("Width (cells)").fill("5")
     form.get_by_label("Height (cells)").fill("3")
@@ -112,7 +120,7 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
     robot.get_by_role("button", name="Add robot").click()
     row.locator(".field-error").wait_for()
     want = api_errors(server, key, "POST", f"{base}/robots", {"name": "R1", "start": [3, 3], "capabilities": {"payload_kg": "lots"}})
-    assert row.locator(".field-error").inner_text().endswith(want["capabilities.payload_kg"])
+    assert row.locator(".field-error").inner_text().endswith(plain(page, want["capabilities.payload_kg"]))
     # The same attribute twice cannot even be sent: said in the row, no request.
     add_profile_row(robot, "Add a capability", "payload_kg", {"Value (kg)": "10"})
     requests: list[str] = []
@@ -131,14 +139,14 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
     task.get_by_role("button", name="Add task").click()
     duration = task.locator(".field", has=page.get_by_label("Duration (steps)"))
     duration.locator(".field-error").wait_for()
-    assert duration.locator(".field-error").inner_text().endswith("Input should be greater than or equal to 0")
+    assert duration.locator(".field-error").inner_text().endswith(plain(page, "Input should be greater than or equal to 0"))
     task.get_by_label("Duration (steps)").fill("2")
     row = add_profile_row(task, "Add a requirement", "terrain", {"At least": "flat", "At most": "fixed"})
     task.get_by_role("button", name="Add task").click()
     row.locator(".field-error").wait_for()
     want = api_errors(server, key, "POST", f"{base}/tasks", {"name": "T1", "location": [4, 1], "duration": 2,
                                                              "requirements": {"terrain": {"min": "flat", "max": "fixed"}}})
-    assert row.locator(".field-error").inner_text().endswith(want["requirements.terrain"])
+    assert row.locator(".field-error").inner_text().endswith(plain(page, want["requirements.terrain"]))
     assert server.get(f"{base}/tasks", key)["total"] == 0
 
     # Two tasks, then a dependency cycle by editing the first: the message is at "Depends on".
@@ -177,7 +185,7 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
     plan_form.get_by_role("button", name="Run a plan").click()
     w_box = plan_form.locator(".field", has=page.get_by_label("w (ECBS)"))
     w_box.locator(".field-error").wait_for()
-    assert w_box.locator(".field-error").inner_text().endswith("Input should be greater than or equal to 1")
+    assert w_box.locator(".field-error").inner_text().endswith(plain(page, "Input should be greater than or equal to 1"))
     assert server.get(f"{base}/plans", key)["total"] == 0
 
     # The re-plan form: a new task outside the grid (at its own location field), an obstacle on a robot.
@@ -196,7 +204,7 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
     cell_error.wait_for()
     body = {"replan": {"plan_id": plan_id, "at": 0, "changes": {"add_tasks": [{"name": "T3", "location": [9, 1]}]}}}
     (path, message), = api_errors(server, key, "POST", f"{base}/plans", body).items()
-    assert path == "replan.changes.add_tasks[0].location" and cell_error.inner_text().endswith(message)
+    assert path == "replan.changes.add_tasks[0].location" and cell_error.inner_text().endswith(plain(page, message))
     new_task.get_by_role("button", name="Remove this task").click()
     replan.get_by_label("New obstacle cells").fill("0,0")
     replan.get_by_role("button", name="Re-plan from this step").click()
@@ -206,7 +214,7 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
     want = api_errors(server, key, "POST", f"{base}/plans", body)
     (path, message), = want.items()
     assert path.startswith("replan.changes.add_obstacles")
-    assert obstacle_box.locator(".field-error").inner_text().endswith(message)
+    assert obstacle_box.locator(".field-error").inner_text().endswith(plain(page, message))
     assert server.get(f"{base}/plans", key)["total"] == 1
 
 
@@ -262,11 +270,11 @@ def test_more_wrong_inputs(ui: Ui, server: Server):
     robot.get_by_label("Type").fill("t" * 201)
     robot.get_by_role("button", name="Add robot").click()
     want = api_errors(server, key, "POST", f"{base}/robots", {"name": "A", "start": [1, 1], "type": "t" * 201})
-    assert message(robot, "Type").endswith(want["type"])
+    assert message(robot, "Type").endswith(plain(page, want["type"]))
     robot.get_by_label("Type").fill("")
     robot.get_by_role("button", name="Add robot").click()
     want = api_errors(server, key, "POST", f"{base}/robots", {"name": "A", "start": [1, 1]})
-    assert message(robot, "Name").endswith(want["name"])  # the name is taken
+    assert message(robot, "Name").endswith(plain(page, want["name"]))  # the name is taken
     robot.get_by_role("button", name="Cancel").click()
 
     ui.expect(422, f"{base}/tasks")
@@ -281,7 +289,7 @@ def test_more_wrong_inputs(ui: Ui, server: Server):
     task.locator("fieldset.cell-fields").get_by_label("x").fill("1")
     task.get_by_label("Priority").fill("5000")
     task.get_by_role("button", name="Add task").click()
-    assert message(task, "Priority").endswith("Input should be less than or equal to 1000")
+    assert message(task, "Priority").endswith(plain(page, "Input should be less than or equal to 1000"))
     task.get_by_role("button", name="Cancel").click()
     assert server.get(f"{base}/robots", key)["total"] == 1 and server.get(f"{base}/tasks", key)["total"] == 1
 
@@ -291,8 +299,8 @@ def test_more_wrong_inputs(ui: Ui, server: Server):
     plan_form.get_by_label("Seed").fill("x")
     plan_form.get_by_role("button", name="Run a plan").click()
     want = api_errors(server, key, "POST", f"{base}/plans", {"options": {"time_limit_s": 0, "seed": "x"}})
-    assert message(plan_form, "Time limit (s)").endswith(want["options.time_limit_s"])
-    assert message(plan_form, "Seed").endswith(want["options.seed"])
+    assert message(plan_form, "Time limit (s)").endswith(plain(page, want["options.time_limit_s"]))
+    assert message(plan_form, "Seed").endswith(plain(page, want["options.seed"]))
     plan_form.get_by_label("Time limit (s)").fill("")
     plan_form.get_by_label("Seed").fill("")
     plan_form.get_by_role("button", name="Run a plan").click()
@@ -306,7 +314,7 @@ def test_more_wrong_inputs(ui: Ui, server: Server):
     at_box = replan.locator(".field", has=page.get_by_label(re.compile(r"Time step \(0–")))
     at_box.locator(".field-error").wait_for()
     want = api_errors(server, key, "POST", f"{base}/plans", {"replan": {"plan_id": plan_id, "at": -1}})
-    assert at_box.locator(".field-error").inner_text().endswith(want["replan.at"])
+    assert at_box.locator(".field-error").inner_text().endswith(plain(page, want["replan.at"]))
     step.fill("0")
     assert at_box.locator(".field-error").count() == 0  # fixed: its message is gone before the next try
     replan.get_by_role("button", name="Add a robot").click()
@@ -321,5 +329,5 @@ def test_more_wrong_inputs(ui: Ui, server: Server):
     want = api_errors(server, key, "POST", f"{base}/plans",
                       {"replan": {"plan_id": plan_id, "at": 0, "changes": {"add_robots": [{"name": "D", "start": [4, 3]}]}}})
     (path, text), = want.items()
-    assert path == "replan.changes.add_robots[0].start" and robot_error.inner_text().endswith(text)
+    assert path == "replan.changes.add_robots[0].start" and robot_error.inner_text().endswith(plain(page, text))
     assert server.get(f"{base}/plans", key)["total"] == 1
