@@ -4,8 +4,9 @@
 // type (`type`, else the site's task list), with the task's name inside the bar when it
 // fits, else its short label (labels.js), beside the bar when there is room; the full name
 // is the bar's <title> and in the assignment table. Before a bar, a hatched bar for the
-// travel (from the task's `release`, else the robot's previous task's end or its round's
-// start, to its `arrival`) and a pale one for the wait (`arrival`–`start`). Dashed lines
+// travel (from the robot's previous task's end — in a schedule in rounds, no earlier than
+// its round's start — to its `arrival`) and a pale one for the wait at the task
+// (`arrival`–`start`: for its dependencies, which end at `release`, or for other robots). Dashed lines
 // where rounds begin (a schedule in rounds). The axis is clock time when the site gives
 // the length of a step (`step_s`; step 0 is when the plan was requested), else steps;
 // a red line marks *now* (with a clock), a blue one the step the plan map shows.
@@ -113,8 +114,8 @@ export class Gantt {
       s("line", {x1: LEFT, x2: this.width - RIGHT, y1: y + ROW, y2: y + ROW, class: "row-line"}));
       const entries = this.schedule.filter((e) => e.robot === robot).sort((a, b) => a.start - b.start);
       const from = entries.map((entry, k) => {
-        const before = k > 0 ? entries[k - 1].end : (roundStart.get(entry.round) ?? 0);
-        return entry.release ?? (roundStart.has(entry.round) ? Math.max(before, roundStart.get(entry.round)) : before);
+        const before = k > 0 ? entries[k - 1].end : 0;
+        return roundStart.has(entry.round) ? Math.max(before, roundStart.get(entry.round)) : before;
       });
       entries.forEach((entry, k) => {
         const arrival = entry.arrival ?? entry.start;
@@ -123,8 +124,9 @@ export class Gantt {
             class: "travel"}, s("title", {}, `${robot}: travel to ${entry.task}, steps ${from[k]}–${arrival}`)));
         }
         if (entry.start > arrival) {
+          const why = entry.release !== undefined && entry.release > arrival ? ` (its dependencies end at step ${entry.release})` : "";
           row.append(s("rect", {x: this.x(arrival), y: y + 10, width: this.x(entry.start) - this.x(arrival), height: ROW - 20,
-            class: "wait"}, s("title", {}, `${robot}: waits at ${entry.task}, steps ${arrival}–${entry.start}`)));
+            class: "wait"}, s("title", {}, `${robot}: waits at ${entry.task}, steps ${arrival}–${entry.start}${why}`)));
         }
       });
       // Bars after the travel and waits, so a label beside a bar is never covered; it may use the

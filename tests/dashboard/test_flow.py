@@ -13,7 +13,7 @@ from tests.dashboard.helpers import WAIT_MS, click_cell, place_robot, place_task
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
-def test_new_user_builds_a_site_and_plans_it(ui: Ui, server: Server, screenshot):
+def test_new_user_builds_a_site_and_plans_it(ui: Ui, server: Server):
     page = ui.page
     key = server.key("manager", "crew 7")
     ui.sign_in(key)
@@ -72,7 +72,6 @@ def test_new_user_builds_a_site_and_plans_it(ui: Ui, server: Server, screenshot)
     tasks = server.get(f"/v1/sites/{site_id}/tasks", key)["data"]
     assert [(t["name"], t["location"], t["duration"], t["depends_on"], t["requirements"]) for t in tasks] == [
         ("T1", [5, 1], 3, [], {"payload_kg": {"min": 400}}), ("T2", [1, 4], 2, ["T1"], {"payload_kg": {"min": 50}})]
-    screenshot(page, "new-user-site")
 
     # A plan: the worker thread runs it; the page follows its events.
     page.get_by_role("button", name="Run a plan").click()
@@ -120,7 +119,6 @@ def test_new_user_builds_a_site_and_plans_it(ui: Ui, server: Server, screenshot)
     assert f"({agree} of 6 methods rank it first or tied first)" in page.locator("section", has_text="Hybrid agreement").last.inner_text()
     metrics = page.locator("section", has=page.get_by_role("heading", name="Metrics"))
     assert f"Makespan (steps){result['metrics']['makespan']}" in metrics.inner_text().replace("\n", "")
-    screenshot(page, "new-user-plan")
 
     # The replay, fetched with the key and shown in a sandboxed frame.
     page.get_by_role("button", name="Show the replay").click()

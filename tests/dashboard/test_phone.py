@@ -30,7 +30,7 @@ def planned_table_1(server: Server, key: str) -> tuple[dict, dict]:
     return site, plan
 
 
-def test_phone_layout(phone_ui: Ui, server: Server, screenshot):
+def test_phone_layout(phone_ui: Ui, server: Server):
     ui = phone_ui
     page = ui.page
     key = server.key("manager", "phone")
@@ -38,7 +38,6 @@ def test_phone_layout(phone_ui: Ui, server: Server, screenshot):
     ui.sign_in(key)
     page.get_by_role("link", name="table-1").wait_for()
     no_page_overflow(page)
-    screenshot(page, "phone-table1-sites")
 
     page.get_by_role("link", name="table-1").click()
     page.locator("tr[data-robot=A]").wait_for()
@@ -52,7 +51,6 @@ def test_phone_layout(phone_ui: Ui, server: Server, screenshot):
     form = page.locator("form[data-form=robot]")
     assert form.locator("fieldset.cell-fields").get_by_label("x").input_value() == "6"
     assert form.locator("fieldset.cell-fields").get_by_label("y").input_value() == "2"
-    screenshot(page, "phone-table1-site")
 
     page.goto(f"{ui.base}/#/plans/{plan['id']}")
     wait_for_status(page, "succeeded")
@@ -67,4 +65,3 @@ def test_phone_layout(phone_ui: Ui, server: Server, screenshot):
     tip_box = tip.bounding_box()
     assert tip_box["x"] >= 0 and tip_box["x"] + tip_box["width"] <= PHONE["width"]
     assert "C for Transport Module" in tip.inner_text()
-    screenshot(page, "phone-table1-plan", full_page=False)

@@ -7,8 +7,11 @@ and phone 390 × 844."""
 
 from __future__ import annotations
 
+import gzip
+import json
 import re
 from datetime import datetime
+from pathlib import Path
 
 import pytest
 
@@ -200,3 +203,58 @@ def test_the_plan_page_on_a_phone(phone_ui: Ui, server: Server, site_plan, scree
     page.locator(f'.plan-side .map-key button[data-robot="{robot}"]').tap()
     assert f"Robot {robot}" in page.locator(".plan-side .selection").inner_text()
     no_page_overflow(page, PHONE["width"])
+
+
+CONTINUOUS = Path(__file__).parent / "data" / "construction-continuous.json.gz"
+"""The plan result of the bundled site in a continuous schedule (no rounds: every entry has `arrival`,
+`release`, `type`, `round: null`; metrics with `schedule_mode`, the makespan's lower bound and ratio,
+utilisation and per-robot times; a vote `explanation`; `assignment_reasons`), as `hvbta plan
+app/engine/data/construction-30x60.json --no-cells` writes it. The page must read it as it is."""
+
+
+def stored_plan(server: Server, key: str, result: dict) -> dict:
+    """A succeeded plan of a new site holding ``result``, stored as the worker stores one."""
+    from app.db import session_scope
+    from app.models import Plan, utcnow
+
+    doc = construction()
+    site = server.post("/v1/sites/import", key, doc)
+    with session_scope(server.api.engine) as session:
+        plan = Plan(site_id=site["id"], owner_id=server.get("/v1/keys/me", key)["key_id"], site_revision=site["revision"],
+                    status="succeeded", stage="succeeded", progress=1.0, snapshot=server.get(f"/v1/sites/{site['id']}/export", key),
+                    result=result, started_at=utcnow(), finished_at=utcnow())
+        session.add(plan)
+        session.flush()
+        plan_id = int(plan.id)
+    return server.get(f"/v1/plans/{plan_id}", key)
+
+
+def test_a_continuous_schedule_is_read_as_it_is(ui: Ui, server: Server):
+    result = json.loads(gzip.open(CONTINUOUS, "rt").read())
+    key = server.key("manager", "continuous")
+    plan = stored_plan(server, key, result)
+    page = ui.page
+    ui.sign_in(key, f"#/plans/{plan['id']}")
+    wait_for_status(page, "succeeded")
+    gantt = page.locator("svg.gantt")
+    waits = [e for e in result["schedule"] if e["start"] > e["arrival"]]
+    assert waits and gantt.locator("rect.wait").count() == len(waits)
+    assert gantt.locator("line.round-line").count() == 0  # no rounds
+    travels = [e for e in result["schedule"] if e["arrival"] > 0]
+    assert gantt.locator("rect.travel").count() <= len(travels)
+    votes = page.locator(".result-section", has=page.get_by_role("heading", name="Votes"))
+    assert votes.get_by_test_id("vote-reason").inner_text() == f"Why: {result['votes']['rounds'][0]['explanation']['summary']}"
+    metrics = page.locator(".result-section", has=page.get_by_role("heading", name="Metrics")).inner_text().replace("\n", " ")
+    m = result["metrics"]
+    assert f"Schedule {m['schedule_mode']}" in metrics and f"Makespan ÷ lower bound {m['makespan_ratio']}" in metrics
+    assert f"Lower bound of the makespan {m['lower_bound']['value']}" in metrics
+    assert f"Robots' utilisation {round(m['utilisation'] * 100)} %" in metrics
+    reason = result["assignment_reasons"][0]
+    item = page.locator(f'table.assignment tr[data-robot="{reason["robot"]}"] li[data-task="{reason["task"]}"]')
+    assert reason["reason"] in item.inner_text()
+    robot, times = next((r, t) for r, t in m["robots"].items() if t["tasks"])
+    row = page.locator(f'table.assignment tr[data-robot="{robot}"]').inner_text()
+    assert f"{times['work']} / {times['travel']} / {times['wait']} / {times['idle']}" in row
+    page.locator(f'.plan-side .map-key button[data-robot="{robot}"]').click()
+    details = page.locator(".plan-side .selection").inner_text()
+    assert f"work {times['work']} · travel {times['travel']} · wait {times['wait']} · idle {times['idle']} steps" in details

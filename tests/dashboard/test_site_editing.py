@@ -138,10 +138,11 @@ def test_robot_and_task_tables_filter_sort_and_page(ui: Ui, server: Server, scre
     dependants = [t for t in construction()["tasks"] if "Fasten M001" in t.get("depends_on", [])]
     assert svg.locator("line.dependency").count() == len(fasten["depends_on"]) + len(dependants)
     assert page.locator("form[data-form=task] h2").inner_text() == "Task Fasten M001"
+    page.locator("svg.site-map").scroll_into_view_if_needed()
+    screenshot(page, "site", full_page=False)
     page.get_by_role("button", name="Zoom in").click()
     page.get_by_role("button", name="Zoom in").click()
     assert svg.locator("text.label:not(.too-small)").count() > 0.9 * (30 + 60)  # labels readable when zoomed
-    screenshot(page, "site", full_page=False)
 
 
 def test_the_sites_list_has_counts_the_latest_plan_and_the_owner(ui: Ui, server: Server, screenshot):
@@ -181,6 +182,9 @@ def test_site_editing_on_a_phone(phone_ui: Ui, server: Server, screenshot):
         page.get_by_role("button", name="Zoom in").tap()
     assert svg.locator("text.label:not(.too-small)").count() > shown  # labels on the phone once zoomed in
     no_page_overflow(page, PHONE["width"])  # the zoomed map scrolls in its own box
+    page.locator(".map-scroll").evaluate("el => { el.scrollLeft = el.scrollWidth * 0.45; el.scrollTop = el.scrollHeight * 0.3; }")
+    page.locator(".map-tools").scroll_into_view_if_needed()
+    screenshot(page, "phone-site", full_page=False)
     page.get_by_role("button", name="Zoom out").tap()
     page.get_by_role("button", name="Zoom out").tap()
     page.get_by_role("button", name="Zoom out").tap()
@@ -191,4 +195,3 @@ def test_site_editing_on_a_phone(phone_ui: Ui, server: Server, screenshot):
     page.get_by_text("Names on the map").tap()
     assert page.locator(".map-key .key-label").count() == 90
     no_page_overflow(page, PHONE["width"])
-    screenshot(page, "phone-site", full_page=False)

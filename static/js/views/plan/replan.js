@@ -87,41 +87,38 @@ export function replanSection(plan, snapshot, vocabulary, ctx, planMap) {
     added.robots.forEach((item, k) => item.bind(errors, `replan.changes.add_robots[${k}].`));
   }
 
-  function addTask() {
-    const names = [...tasks.map((t) => t.name), ...added.tasks.map((x) => x.name.value)];
-    const fields = taskFields({vocabulary, names, others: [...tasks.map((t) => t.name), ...added.tasks.map((x) => x.name.value)]});
-    const item = {...fields, element: null};
-    item.element = h("fieldset", {class: "new-item", "data-new": "task"}, h("legend", {}, "New task"), fields.grid, fields.depends,
-      fields.requirements.element, h("button", {type: "button", class: "link danger", onclick: () => {
-        added.tasks.splice(added.tasks.indexOf(item), 1);
-        item.element.remove();
-        if (active === item) active = null;
-        rebind();
-      }}, "Remove this task"));
-    item.cell = fields.location;
+  /** Show a new task's or robot's fields in `holder`, fill map clicks into it, focus `focus`. */
+  function attach(list, holder, item, focus) {
     item.element.addEventListener("focusin", () => { active = item; });
-    added.tasks.push(item);
-    newTasks.append(item.element);
+    list.push(item);
+    holder.append(item.element);
     active = item;
     rebind();
-    fields.name.focus();
+    focus.focus();
+  }
+
+  function detach(list, item) {
+    list.splice(list.indexOf(item), 1);
+    item.element.remove();
+    if (active === item) active = null;
+    rebind();
+  }
+
+  function addTask() {
+    const names = [...tasks.map((t) => t.name), ...added.tasks.map((x) => x.name.value)];
+    const fields = taskFields({vocabulary, names, others: names});
+    const item = {...fields, cell: fields.location, element: null};
+    item.element = h("fieldset", {class: "new-item", "data-new": "task"}, h("legend", {}, "New task"), fields.grid, fields.depends,
+      fields.requirements.element,
+      h("button", {type: "button", class: "link danger", onclick: () => detach(added.tasks, item)}, "Remove this task"));
+    attach(added.tasks, newTasks, item, fields.name);
   }
 
   function addRobot() {
     const names = [...robots.map((r) => r.name), ...added.robots.map((x) => x.nameInput.value)];
-    const item = robotFields(vocabulary, names, () => {
-      added.robots.splice(added.robots.indexOf(item), 1);
-      item.element.remove();
-      if (active === item) active = null;
-      rebind();
-    });
+    const item = robotFields(vocabulary, names, () => detach(added.robots, item));
     item.cell = item.start;
-    item.element.addEventListener("focusin", () => { active = item; });
-    added.robots.push(item);
-    newRobots.append(item.element);
-    active = item;
-    rebind();
-    item.element.querySelector("input").focus();
+    attach(added.robots, newRobots, item, item.nameInput);
   }
 
   rebind();

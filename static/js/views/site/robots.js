@@ -1,11 +1,9 @@
 // The site page's robots: the form (new or existing) and the table (filter, sort, pages).
 
-import {del} from "../../api.js";
-import {announce, cellText, h, profileText} from "../../dom.js";
+import {cellText, h, profileText} from "../../dom.js";
 import {FieldErrors, cellValue, field, input, select} from "../../forms.js";
 import {ProfileEditor} from "../../profile.js";
-import {DataTable} from "../../table.js";
-import {confirmDialog} from "../dialog.js";
+import {entityCard} from "./cards.js";
 import {cellFields, formButtons, nextName} from "./editor.js";
 
 /** Open the form of `robot` (null: a new one, at `cell` if given) in the page's editor. */
@@ -37,35 +35,16 @@ export function openRobot(page, robot, cell) {
   if (robot) page.select({kind: "robot", name: robot.name});
 }
 
-async function deleteRobot(page, robot) {
-  if (!await confirmDialog(`Delete robot ${robot.name}?`, "Plans made before keep their own copy of the site.", "Delete robot")) return;
-  try {
-    await del(`${page.base}/robots/${robot.id}`);
-    announce(`Robot ${robot.name} deleted`);
-    await page.reload();
-    document.getElementById("robots-title").focus();
-  } catch (error) {
-    page.ctx.notice(`Robot ${robot.name} could not be deleted: ${error.summary}`);
-  }
-}
-
 /** The robots card: a heading and the table; `update()` redraws it from the page's state. */
 export function robotsCard(page) {
-  const title = h("h2", {id: "robots-title", tabindex: "-1"});
-  const table = new DataTable({label: "Robots", noun: "robots", empty: "No robots yet.", rowAttrs: (r) => ({"data-robot": r.name}),
+  return entityCard(page, {kind: "robot", title: "Robots", items: () => page.state.robots,
+    onEdit: (r) => openRobot(page, r, null),
+    deleting: () => ({text: "Plans made before keep their own copy of the site.", label: "Delete robot", query: ""}),
     columns: [
       {key: "name", label: "Name", value: (r) => r.name},
       {key: "type", label: "Type", value: (r) => r.type || "", cell: (r) => r.type || "—"},
       {key: "start", label: "Start", value: (r) => r.start[1] * 1e6 + r.start[0], cell: (r) => cellText(r.start)},
       {key: "status", label: "Status", value: (r) => r.status},
       {key: "capabilities", label: "Capabilities", value: (r) => profileText(r.capabilities), className: "profile-text"},
-      {key: "actions", label: "Actions", sort: false, className: "row-actions", cell: (r) => [
-        h("button", {type: "button", class: "link", "aria-label": `Edit robot ${r.name}`, onclick: () => openRobot(page, r, null)}, "Edit"),
-        h("button", {type: "button", class: "link danger", "aria-label": `Delete robot ${r.name}`, onclick: () => deleteRobot(page, r)}, "Delete")]},
     ]});
-  const element = h("section", {class: "card", "aria-labelledby": "robots-title"}, title, table.element);
-  return {element, update: () => {
-    title.textContent = `Robots (${page.state.robots.length})`;
-    table.set(page.state.robots);
-  }};
 }

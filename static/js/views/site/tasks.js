@@ -1,11 +1,9 @@
 // The site page's tasks: the form (new or existing), deleting with dependants, and the table.
 
-import {del} from "../../api.js";
-import {announce, cellText, h, newId, profileText} from "../../dom.js";
+import {cellText, h, newId, profileText} from "../../dom.js";
 import {FieldErrors, cellValue, field, input, numberOrText, select} from "../../forms.js";
 import {ProfileEditor} from "../../profile.js";
-import {DataTable} from "../../table.js";
-import {confirmDialog} from "../dialog.js";
+import {entityCard} from "./cards.js";
 import {cellFields, formButtons, nextName} from "./editor.js";
 
 /** The fields of a task, for the site's task form and the re-plan's new tasks: `{controls, body(), bind(errors, prefix)}`. */
@@ -79,25 +77,19 @@ export function dependants(tasks, name) {
   return [...found];
 }
 
-async function deleteTask(page, task) {
+/** What deleting `task` asks and sends: its dependants go with it (`?cascade=true`). */
+function deleting(page, task) {
   const deps = dependants(page.state.tasks, task.name);
-  const text = deps.length ? `${deps.join(", ")} depend${deps.length === 1 ? "s" : ""} on it and will be deleted too.`
-    : "Plans made before keep their own copy of the site.";
-  if (!await confirmDialog(`Delete task ${task.name}?`, text, deps.length ? "Delete all" : "Delete task")) return;
-  try {
-    await del(`${page.base}/tasks/${task.id}${deps.length ? "?cascade=true" : ""}`);
-    announce(`Task ${task.name} deleted`);
-    await page.reload();
-    document.getElementById("tasks-title").focus();
-  } catch (error) {
-    page.ctx.notice(`Task ${task.name} could not be deleted: ${error.summary}`);
-  }
+  return deps.length
+    ? {text: `${deps.join(", ")} depend${deps.length === 1 ? "s" : ""} on it and will be deleted too.`, label: "Delete all",
+      query: "?cascade=true"}
+    : {text: "Plans made before keep their own copy of the site.", label: "Delete task", query: ""};
 }
 
 /** The tasks card: a heading and the table; `update()` redraws it from the page's state. */
 export function tasksCard(page) {
-  const title = h("h2", {id: "tasks-title", tabindex: "-1"});
-  const table = new DataTable({label: "Tasks", noun: "tasks", empty: "No tasks yet.", rowAttrs: (t) => ({"data-task": t.name}),
+  return entityCard(page, {kind: "task", title: "Tasks", items: () => page.state.tasks,
+    onEdit: (t) => openTask(page, t, null), deleting: (t) => deleting(page, t),
     columns: [
       {key: "name", label: "Name", value: (t) => t.name},
       {key: "type", label: "Type", value: (t) => t.type || "", cell: (t) => t.type || "—"},
@@ -107,13 +99,5 @@ export function tasksCard(page) {
       {key: "depends", label: "Depends on", value: (t) => t.depends_on.join(", "), cell: (t) => t.depends_on.join(", ") || "—"},
       {key: "status", label: "Status", value: (t) => t.status, cell: (t) => t.status.replace("_", " ")},
       {key: "requirements", label: "Requirements", value: (t) => profileText(t.requirements), className: "profile-text"},
-      {key: "actions", label: "Actions", sort: false, className: "row-actions", cell: (t) => [
-        h("button", {type: "button", class: "link", "aria-label": `Edit task ${t.name}`, onclick: () => openTask(page, t, null)}, "Edit"),
-        h("button", {type: "button", class: "link danger", "aria-label": `Delete task ${t.name}`, onclick: () => deleteTask(page, t)}, "Delete")]},
     ]});
-  const element = h("section", {class: "card", "aria-labelledby": "tasks-title"}, title, table.element);
-  return {element, update: () => {
-    title.textContent = `Tasks (${page.state.tasks.length})`;
-    table.set(page.state.tasks);
-  }};
 }
