@@ -263,9 +263,10 @@ def test_docs_screenshots(browser, tmp_path: Path):
         page.get_by_text(f"plan #{db.plan_id}", exact=False).first.wait_for(timeout=WAIT_MS)
         page.get_by_role("textbox").first.fill("150")  # the time step
         page.get_by_role("textbox").first.press("Enter")
-        page.get_by_text("Legend").click()
         page.get_by_label("Robot", exact=True).click()
-        page.get_by_role("option", name="crane-01", exact=True).click()
+        page.get_by_role("option", name="crane-01", exact=True).click(timeout=WAIT_MS)
+        page.get_by_text("Robot crane-01", exact=False).first.wait_for(timeout=WAIT_MS)
+        page.get_by_text("Legend").click()
         close_notices(page)
         settled(page)
         page.screenshot(path=str(DOCS / "viewer.png"))
