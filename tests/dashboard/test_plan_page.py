@@ -71,7 +71,7 @@ def test_the_plan_page_leads_with_the_map(ui: Ui, server: Server, site_plan, scr
     cells: dict[tuple[int, int], list[dict]] = {}
     for entry in result["schedule"]:
         cells.setdefault(tuple(entry["location"]), []).append(entry)
-    for cell, entries in cells.items():
+    for entries in cells.values():
         if len(entries) > 1:
             continue  # a stack shows its top task
         e = entries[0]
