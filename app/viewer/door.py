@@ -36,6 +36,7 @@ import logging
 import secrets
 import threading
 import time
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from http import HTTPStatus
@@ -153,7 +154,7 @@ class Door:
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self._thread: threading.Thread | None = None
-        self._identities: dict[int, Identity] = {}
+        self._identities: weakref.WeakKeyDictionary[ServerConnection, Identity] = weakref.WeakKeyDictionary()
 
     # ---- life cycle
 
@@ -251,7 +252,7 @@ class Door:
         if request.headers.get("Upgrade", "").lower() == "websocket":
             if identity is None:
                 return _page(HTTPStatus.UNAUTHORIZED, "Sign in first", SIGN_IN_TEXT)
-            self._identities[id(connection)] = identity
+            self._identities[connection] = identity
             return None
         if identity is None:
             return _page(HTTPStatus.UNAUTHORIZED, "Open the viewer from the dashboard", SIGN_IN_TEXT)
@@ -284,7 +285,7 @@ class Door:
     # ---- websocket
 
     async def _relay(self, browser: ServerConnection) -> None:
-        identity = self._identities.pop(id(browser), None)
+        identity = self._identities.pop(browser, None)
         if identity is None or self._handoff is None:
             await browser.close(1008, "not signed in")
             return
