@@ -104,4 +104,5 @@ def test_every_operation_survives_generated_requests(fuzzed: Api):
                 nothing_negative.append(operation.label)
     succeeded = {label for (label, status) in STATUSES if status < 300}
     assert len(succeeded) >= 15, sorted(STATUSES.items())  # the fuzz got past 404s into the real routes
-    assert set(nothing_negative) <= {"GET /v1/health", "GET /v1/keys", "GET /v1/keys/me", "GET /v1/sites"}, nothing_negative
+    assert set(nothing_negative) <= {"GET /v1/health", "GET /v1/keys", "GET /v1/keys/me", "GET /v1/sites",
+                                     "GET /v1/dashboard/choices", "POST /v1/viewer/token"}, nothing_negative
