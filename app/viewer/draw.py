@@ -17,6 +17,7 @@ One :class:`SceneDrawing` per browser tab (on the tab's own ``client.scene``) or
 ``/paths/flat``             every robot's moves as line segments in its colour
 ``/paths/space_time``       the same lifted by time (created when first shown)
 ``/paths/work``             space-time: each task's working interval, vertical (created with it)
+``/lights/sky``             a hemisphere light (kept apart from the scene's nodes)
 ``/selection/…``            the selection (:meth:`SceneDrawing.select`): the robot's ``halo``,
                             its ``path`` thick in yellow, the ``outline`` of its task cells
 ==========================  ====================================================================
@@ -116,8 +117,8 @@ class SceneDrawing:
         # browser (seconds with software WebGL), and until then the scene looked washed out.
         api.configure_environment_map(hdri=None)
         api.configure_default_lights(enabled=True, cast_shadow=False)
-        self.handles["/lights/sky"] = api.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255),
-                                                               ground_color=(170, 165, 155), intensity=1.6)
+        self.light = api.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255), ground_color=(170, 165, 155),
+                                              intensity=1.6)
         w, h = sc.site.width * c, sc.site.height * c
         self.handles["/site/ground"] = api.add_grid(
             "/site/ground", width=w, height=h, plane="xy", cell_size=c, section_size=10 * c,
@@ -309,5 +310,8 @@ class SceneDrawing:
         for handle in self.handles.values():
             handle.remove()
         self.handles.clear()
+        if self.light is not None:
+            self.light.remove()
+            self.light = None
         self._space_time_drawn = False
         self.selection = None
