@@ -86,10 +86,13 @@ class Progress:
 
 
 def pipeline_text(event: dict[str, Any]) -> str:
-    """What a pipeline progress event says: ``paths round 3/13 · 1,204 nodes``."""
+    """What a pipeline progress event says: ``paths round 3/13 · 1,204 nodes`` (a schedule in rounds),
+    ``paths step 140 · 23/60 tasks`` (a continuous one)."""
     text = event["stage"]
     if "round" in event and event.get("rounds"):
         text += f" round {event['round'] + 1}/{event['rounds']}"
+    if event.get("tasks"):
+        text += f" step {event.get('time', 0)} · {event.get('done', 0)}/{event['tasks']} tasks"
     search = event.get("search") or {}
     if search.get("nodes_expanded") is not None:
         text += f" · {search['nodes_expanded']:,} nodes"

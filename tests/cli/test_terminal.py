@@ -153,3 +153,23 @@ def test_serve_prints_the_dashboard_docs_and_viewer_urls_once(env, tmp_path):
     assert text.count(f"API docs   http://127.0.0.1:{port}/v1/docs\n") == 1
     assert "Viewer     not started (--no-viewer)" in text
     assert "Running upgrade" not in text and "alembic" not in text.lower(), text
+
+
+def test_pipeline_events_in_words():
+    from app.cli.progress import pipeline_text
+
+    assert pipeline_text({"stage": "suitability", "fraction": 0.0, "event": "start"}) == "suitability"
+    assert pipeline_text({"stage": "paths", "event": "search", "round": 2, "rounds": 13,
+                          "search": {"nodes_expanded": 1204}}) == "paths round 3/13 · 1,204 nodes"
+    assert pipeline_text({"stage": "paths", "event": "window", "time": 140, "done": 23, "tasks": 60}) == \
+        "paths step 140 · 23/60 tasks"
+
+
+def test_progress_is_silent_off_a_terminal(tmp_path):
+    from app.cli.progress import Progress
+
+    with (tmp_path / "err").open("w") as stream, Progress("plan", total=3, stream=stream) as bar:
+        assert not bar.enabled
+        bar.advance("one")
+        bar.fraction(0.5, "half")
+    assert (tmp_path / "err").read_text() == ""

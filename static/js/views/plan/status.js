@@ -85,7 +85,8 @@ export function statusPanel() {
     if (plan.finished_at && timingSplit(plan)) bits.push(timingSplit(plan));
     if (plan.started_at) bits.push(`started ${when(plan.started_at)}`);
     if (plan.finished_at) bits.push(`finished ${when(plan.finished_at)}`);
-    if (!FINAL.has(plan.status) && d.round !== undefined && d.rounds) bits.push(`round ${d.round + 1} of ${d.rounds}`);
+    if (!FINAL.has(plan.status) && d.round !== undefined && d.round !== null && d.rounds) bits.push(`round ${d.round + 1} of ${d.rounds}`);
+    if (!FINAL.has(plan.status) && d.tasks) bits.push(`${d.done ?? 0} of ${d.tasks} tasks planned, paths up to step ${d.time ?? 0}`);
     if (!FINAL.has(plan.status) && d.search && d.search.nodes_expanded !== undefined) bits.push(`${d.search.nodes_expanded} nodes expanded`);
     if (plan.cancel_requested && !FINAL.has(plan.status)) bits.push("cancellation requested");
     detail.textContent = bits.join(" · ");
