@@ -26,7 +26,6 @@ from __future__ import annotations
 import csv
 import os
 import statistics
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -186,17 +185,18 @@ def command(families: str, sizes: str | None, seeds: str, time_limit: float, rou
     grid = {f: parse_size_list(sizes if sizes is not None else (QUICK if quick else FULL)[f]) for f in chosen}
     seed_list = parse_seeds(seeds)
     check_out_dir(out)
-    show = fmt == "table" and sys.stderr.isatty()
+    from app.cli.progress import Progress
+
     started, load_before = time.perf_counter(), os.getloadavg()
     rows = []
     todo = [(f, r, t, s) for f in chosen for r, t in grid[f] for s in seed_list]
-    for k, (family, r, t, seed) in enumerate(todo):
-        if show:
-            click.echo(f"\r[{k + 1}/{len(todo)}] {family} {r}x{t} seed {seed} …", err=True, nl=False)
-        rows.append(compare(scenario_of(family, r, t, seed), time_limit_s=time_limit, rounds=rounds,
-                            cpsat_max_tasks=cpsat_max_tasks, cpsat_time_s=cpsat_time_limit, family=family, seed=seed))
-    if show:
-        click.echo("", err=True)
+    with Progress("bench schedule", total=len(todo), unit="sites") as bar:  # one bar on a terminal's stderr
+        for family, r, t, seed in todo:
+            bar.note(f"{family} {r}x{t} seed {seed}")
+            rows.append(compare(scenario_of(family, r, t, seed), time_limit_s=time_limit, rounds=rounds,
+                                cpsat_max_tasks=cpsat_max_tasks, cpsat_time_s=cpsat_time_limit, family=family,
+                                seed=seed))
+            bar.advance()
     meta = {"command": _command_line(click.get_current_context()),
             "elapsed_s": time.perf_counter() - started, "load_before": load_before, "load_after": os.getloadavg(),
             "cpus": os.cpu_count()}

@@ -11,9 +11,21 @@ from typing import Any
 import pytest
 
 from tests.dashboard.conftest import Server, Ui
-from tests.dashboard.helpers import add_profile_row, choose_mode, click_cell, wait_for_status
+from tests.dashboard.helpers import add_profile_row, cell_point, choose_mode, click_cell, wait_for_status
+
+
+def cell_position(page, x: int, y: int, selector: str = ".plan-map svg.site-map") -> dict[str, float]:
+    """Where cell [x, y] is inside the map, for ``locator.click(position=…)``."""
+    px, py = cell_point(page, x, y, selector)
+    box = page.locator(selector).bounding_box()
+    return {"x": px - box["x"], "y": py - box["y"]}
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+
+def plain(page: Any, message: str) -> str:
+    """The API's ``message`` as the form words it (forms.js plainMessage: the validator's wording made plain)."""
+    return page.evaluate("async (m) => (await import('/js/forms.js')).plainMessage(m)", message)
 
 
 def api_errors(server: Server, key: str, method: str, path: str, body: Any) -> dict[str, str]:
@@ -38,12 +50,12 @@ def test_a_robot_on_an_obstacle_shows_the_api_message_next_to_the_start_cell(ui:
     form.get_by_role("button", name="Add robot").click()
     start = form.locator("fieldset.cell-fields")
     start.locator(".field-error").wait_for()
-    assert start.locator(".field-error").inner_text().endswith(expected)
+    assert start.locator(".field-error").inner_text().endswith(plain(page, expected))
     x = start.get_by_label("x")
     assert x.get_attribute("aria-invalid") == "true"
     assert page.evaluate("document.activeElement") == x.evaluate("el => el")  # focus moved to the field
     described = x.get_attribute("aria-describedby").split()
-    assert any(page.locator(f"#{i}").inner_text().endswith(expected) for i in described)
+    assert any(page.locator(f"#{i}").inner_text().endswith(plain(page, expected)) for i in described)
     assert "see the field marked below" in form.locator(".form-errors").inner_text()
     assert server.get(robots, key)["total"] == 0  # nothing written
     screenshot(page, "error", full_page=False)
@@ -75,8 +87,11 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
     for label, path in (("Name", "name"), ("Width (cells)", "width"), ("Height (cells)", "height"),
                         ("Cell size (m)", "cell_size_m")):
         box = form.locator(".field", has=page.get_by_label(label, exact=True))
-        assert box.locator(".field-error").inner_text().endswith(want[path])
+        assert box.locator(".field-error").inner_text().endswith(plain(page, want[path]))
         assert box.get_by_label(label, exact=True).get_attribute("aria-invalid") == "true"
+    name_box = form.locator(".field", has=page.get_by_label("Name", exact=True))
+    assert want["name"] == "String should have at least 1 character"
+    assert name_box.locator(".field-error").inner_text().endswith("must not be empty")  # plain words, not the validator's
     form.get_by_label("Name").fill("wrong")
     form.get_by_label("Width (cells)").fill("5")
     form.get_by_label("Height (cells)").fill("3")
@@ -105,7 +120,7 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
     robot.get_by_role("button", name="Add robot").click()
     row.locator(".field-error").wait_for()
     want = api_errors(server, key, "POST", f"{base}/robots", {"name": "R1", "start": [3, 3], "capabilities": {"payload_kg": "lots"}})
-    assert row.locator(".field-error").inner_text().endswith(want["capabilities.payload_kg"])
+    assert row.locator(".field-error").inner_text().endswith(plain(page, want["capabilities.payload_kg"]))
     # The same attribute twice cannot even be sent: said in the row, no request.
     add_profile_row(robot, "Add a capability", "payload_kg", {"Value (kg)": "10"})
     requests: list[str] = []
@@ -124,14 +139,14 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
     task.get_by_role("button", name="Add task").click()
     duration = task.locator(".field", has=page.get_by_label("Duration (steps)"))
     duration.locator(".field-error").wait_for()
-    assert duration.locator(".field-error").inner_text().endswith("Input should be greater than or equal to 0")
+    assert duration.locator(".field-error").inner_text().endswith(plain(page, "Input should be greater than or equal to 0"))
     task.get_by_label("Duration (steps)").fill("2")
     row = add_profile_row(task, "Add a requirement", "terrain", {"At least": "flat", "At most": "fixed"})
     task.get_by_role("button", name="Add task").click()
     row.locator(".field-error").wait_for()
     want = api_errors(server, key, "POST", f"{base}/tasks", {"name": "T1", "location": [4, 1], "duration": 2,
                                                              "requirements": {"terrain": {"min": "flat", "max": "fixed"}}})
-    assert row.locator(".field-error").inner_text().endswith(want["requirements.terrain"])
+    assert row.locator(".field-error").inner_text().endswith(plain(page, want["requirements.terrain"]))
     assert server.get(f"{base}/tasks", key)["total"] == 0
 
     # Two tasks, then a dependency cycle by editing the first: the message is at "Depends on".
@@ -154,13 +169,13 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
 
     # An obstacle under a robot: refused (409), said under the map, the site unchanged.
     ui.expect(409, base)
-    choose_mode(page, "Add or remove an obstacle")
+    choose_mode(page, "Draw obstacles")
     click_cell(page, 0, 0)
     errors = page.locator(".map-errors")
     errors.get_by_text("robots[0].start: robot 'A': start cell [0, 0] is an obstacle").wait_for()
     assert server.get(base, key)["obstacles"] == []
     click_cell(page, 2, 2)  # a free cell toggles
-    page.get_by_text("1 obstacles").wait_for()
+    page.locator(".meta", has_text="· 1 obstacles ·").wait_for()
     assert server.get(base, key)["obstacles"] == [[2, 2]]
 
     # The plan form: w below 1.
@@ -170,22 +185,27 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
     plan_form.get_by_role("button", name="Run a plan").click()
     w_box = plan_form.locator(".field", has=page.get_by_label("w (ECBS)"))
     w_box.locator(".field-error").wait_for()
-    assert w_box.locator(".field-error").inner_text().endswith("Input should be greater than or equal to 1")
+    assert w_box.locator(".field-error").inner_text().endswith(plain(page, "Input should be greater than or equal to 1"))
     assert server.get(f"{base}/plans", key)["total"] == 0
 
-    # The re-plan form: an obstacle on a robot, and new tasks that are not JSON.
+    # The re-plan form: a new task outside the grid (at its own location field), an obstacle on a robot.
     plan_form.get_by_label("w (ECBS)").fill("")
     plan_form.get_by_role("button", name="Run a plan").click()
     wait_for_status(page, "succeeded")
     plan_id = int(page.url.rsplit("/", 1)[1])
     replan = page.locator("form.replan-form")
-    replan.get_by_label("New tasks (JSON list, optional)").fill("[{name: oops}")
-    replan.get_by_role("button", name="Re-plan from this step").click()
-    tasks_box = replan.locator(".field", has=page.get_by_label("New tasks (JSON list, optional)"))
-    tasks_box.locator(".field-error").wait_for()
-    assert "not valid JSON" in tasks_box.locator(".field-error").inner_text()
-    replan.get_by_label("New tasks (JSON list, optional)").fill("")
     ui.expect(422, f"{base}/plans")
+    replan.get_by_role("button", name="Add a task").click()
+    new_task = replan.locator("fieldset[data-new=task]")
+    new_task.locator("fieldset.cell-fields").get_by_label("x").fill("9")
+    new_task.locator("fieldset.cell-fields").get_by_label("y").fill("1")
+    replan.get_by_role("button", name="Re-plan from this step").click()
+    cell_error = new_task.locator("fieldset.cell-fields .field-error")
+    cell_error.wait_for()
+    body = {"replan": {"plan_id": plan_id, "at": 0, "changes": {"add_tasks": [{"name": "T3", "location": [9, 1]}]}}}
+    (path, message), = api_errors(server, key, "POST", f"{base}/plans", body).items()
+    assert path == "replan.changes.add_tasks[0].location" and cell_error.inner_text().endswith(plain(page, message))
+    new_task.get_by_role("button", name="Remove this task").click()
     replan.get_by_label("New obstacle cells").fill("0,0")
     replan.get_by_role("button", name="Re-plan from this step").click()
     obstacle_box = replan.locator(".field", has=page.get_by_label("New obstacle cells"))
@@ -194,7 +214,7 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
     want = api_errors(server, key, "POST", f"{base}/plans", body)
     (path, message), = want.items()
     assert path.startswith("replan.changes.add_obstacles")
-    assert obstacle_box.locator(".field-error").inner_text().endswith(message)
+    assert obstacle_box.locator(".field-error").inner_text().endswith(plain(page, message))
     assert server.get(f"{base}/plans", key)["total"] == 1
 
 
@@ -250,11 +270,11 @@ def test_more_wrong_inputs(ui: Ui, server: Server):
     robot.get_by_label("Type").fill("t" * 201)
     robot.get_by_role("button", name="Add robot").click()
     want = api_errors(server, key, "POST", f"{base}/robots", {"name": "A", "start": [1, 1], "type": "t" * 201})
-    assert message(robot, "Type").endswith(want["type"])
+    assert message(robot, "Type").endswith(plain(page, want["type"]))
     robot.get_by_label("Type").fill("")
     robot.get_by_role("button", name="Add robot").click()
     want = api_errors(server, key, "POST", f"{base}/robots", {"name": "A", "start": [1, 1]})
-    assert message(robot, "Name").endswith(want["name"])  # the name is taken
+    assert message(robot, "Name").endswith(plain(page, want["name"]))  # the name is taken
     robot.get_by_role("button", name="Cancel").click()
 
     ui.expect(422, f"{base}/tasks")
@@ -269,7 +289,7 @@ def test_more_wrong_inputs(ui: Ui, server: Server):
     task.locator("fieldset.cell-fields").get_by_label("x").fill("1")
     task.get_by_label("Priority").fill("5000")
     task.get_by_role("button", name="Add task").click()
-    assert message(task, "Priority").endswith("Input should be less than or equal to 1000")
+    assert message(task, "Priority").endswith(plain(page, "Input should be less than or equal to 1000"))
     task.get_by_role("button", name="Cancel").click()
     assert server.get(f"{base}/robots", key)["total"] == 1 and server.get(f"{base}/tasks", key)["total"] == 1
 
@@ -279,8 +299,8 @@ def test_more_wrong_inputs(ui: Ui, server: Server):
     plan_form.get_by_label("Seed").fill("x")
     plan_form.get_by_role("button", name="Run a plan").click()
     want = api_errors(server, key, "POST", f"{base}/plans", {"options": {"time_limit_s": 0, "seed": "x"}})
-    assert message(plan_form, "Time limit (s)").endswith(want["options.time_limit_s"])
-    assert message(plan_form, "Seed").endswith(want["options.seed"])
+    assert message(plan_form, "Time limit (s)").endswith(plain(page, want["options.time_limit_s"]))
+    assert message(plan_form, "Seed").endswith(plain(page, want["options.seed"]))
     plan_form.get_by_label("Time limit (s)").fill("")
     plan_form.get_by_label("Seed").fill("")
     plan_form.get_by_role("button", name="Run a plan").click()
@@ -294,15 +314,20 @@ def test_more_wrong_inputs(ui: Ui, server: Server):
     at_box = replan.locator(".field", has=page.get_by_label(re.compile(r"Time step \(0–")))
     at_box.locator(".field-error").wait_for()
     want = api_errors(server, key, "POST", f"{base}/plans", {"replan": {"plan_id": plan_id, "at": -1}})
-    assert at_box.locator(".field-error").inner_text().endswith(want["replan.at"])
+    assert at_box.locator(".field-error").inner_text().endswith(plain(page, want["replan.at"]))
     step.fill("0")
-    new_robots = [{"name": "D", "start": [4, 3]}]
-    replan.get_by_label("New robots (JSON list, optional)").fill(json.dumps(new_robots))
+    assert at_box.locator(".field-error").count() == 0  # fixed: its message is gone before the next try
+    replan.get_by_role("button", name="Add a robot").click()
+    new_robot = replan.locator("fieldset[data-new=robot]")
+    assert new_robot.get_by_label("Name", exact=True).input_value() == "R1"
+    new_robot.get_by_label("Name", exact=True).fill("D")
+    page.locator(".plan-map svg.site-map").click(position=cell_position(page, 4, 3))  # the map fills its start cell
+    assert new_robot.locator("fieldset.cell-fields").get_by_label("x").input_value() == "4"
     replan.get_by_role("button", name="Re-plan from this step").click()
-    robots_box = replan.locator(".field", has=page.get_by_label("New robots (JSON list, optional)"))
-    robots_box.locator(".field-error").wait_for()
+    robot_error = new_robot.locator("fieldset.cell-fields .field-error")
+    robot_error.wait_for()
     want = api_errors(server, key, "POST", f"{base}/plans",
-                      {"replan": {"plan_id": plan_id, "at": 0, "changes": {"add_robots": new_robots}}})
+                      {"replan": {"plan_id": plan_id, "at": 0, "changes": {"add_robots": [{"name": "D", "start": [4, 3]}]}}})
     (path, text), = want.items()
-    assert path.startswith("replan.changes.add_robots") and robots_box.locator(".field-error").inner_text().endswith(text)
+    assert path == "replan.changes.add_robots[0].start" and robot_error.inner_text().endswith(plain(page, text))
     assert server.get(f"{base}/plans", key)["total"] == 1
