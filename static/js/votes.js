@@ -45,8 +45,12 @@ export function agreeingMethods(round) {
 
 /** The round's one-line reason: `explanation.summary`, else built from the hybrid's figures. */
 export function reasonLine(round, labels = {}) {
-  if (round.explanation && round.explanation.summary) return round.explanation.summary;
   const methods = Object.entries(round.methods || {});
+  if (round.explanation && round.explanation.summary) {  // the engine's own words, and how the methods agreed
+    const agreeing = agreeingMethods(round).length;
+    return methods.length ? `${round.explanation.summary} ${agreeing} of ${methods.length} methods rank it first or tied first.`
+      : round.explanation.summary;
+  }
   const winner = round.winner;
   const name = (m) => labels[m] || m.replace(/_/g, " ");
   const parts = [`Candidate #${winner} was chosen`];

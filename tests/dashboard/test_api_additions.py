@@ -134,6 +134,7 @@ def test_dashboard_choices_are_the_engines_sets(api: Api):
     assert {"value": "majority_judgment", "label": "Majority judgment"} in body["methods"]
     assert body["voting_methods"] == [m for m in DECISIONS if m not in ("hybrid", "optimal")]
     assert [p["value"] for p in body["planners"]] == list(PLANNERS)
+    assert [c["value"] for c in body["schedules"]] == ["continuous", "rounds"]  # the default first
     assert body["robot_statuses"] == ["available", "offline"]
     assert body["task_statuses"] == ["pending", "in_progress", "done", "cancelled"]
     assert body["plan_statuses"] == ["queued", "running", "succeeded", "failed", "cancelled"]

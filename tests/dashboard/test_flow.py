@@ -136,7 +136,9 @@ def test_new_user_builds_a_site_and_plans_it(ui: Ui, server: Server):
     assert "done T1" in replan.locator(".replan-summary").inner_text()
     plan_map = page.locator(".plan-map svg.site-map")  # the plan map shows that step
     assert "task-done" in plan_map.locator("g.task[data-task=T1]").get_attribute("class")
-    assert "task-waiting" in plan_map.locator("g.task[data-task=T2]").get_attribute("class")
+    t2 = next(e for e in result["schedule"] if e["task"] == "T2")  # it may start the very step T1 ends
+    state = "task-in_progress" if t2["start"] <= t1["end"] < t2["end"] else "task-waiting"
+    assert state in plan_map.locator("g.task[data-task=T2]").get_attribute("class")
     assert page.locator(".plan-map input[type=range]").input_value() == str(t1["end"])
     replan.get_by_role("button", name="Re-plan from this step").click()
     page.wait_for_url(re.compile(rf"#/plans/(?!{plan_id}$)\d+$"))

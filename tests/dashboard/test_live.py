@@ -12,8 +12,10 @@ from tests.jobs.conftest import stuck_site
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
-def run_plan(page, time_limit: str) -> None:
+def run_plan(page, time_limit: str, schedule: str = "rounds") -> None:
+    """Run a plan from the site page; the stuck corridor in the rounds runs until its time limit."""
     form = page.locator("form.plan-form")
+    form.get_by_label("Schedule").select_option(schedule)
     form.get_by_label("Time limit (s)").fill(time_limit)
     form.get_by_role("button", name="Run a plan").click()
 

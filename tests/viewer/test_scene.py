@@ -192,12 +192,12 @@ def test_pick_selects_the_robot_hit_then_the_task_or_robot_on_the_ground_cell():
 def test_details_quote_profile_assignment_schedule_and_suitability(table1):
     scene = build_scene(*table1)
     a = robot_details(scene, "A")
-    assert "**Robot A**" in a and "Place Wall Panel: round 0, works at steps 13–16" in a
+    assert "**Robot A**" in a and "Place Wall Panel: works at steps 13–16" in a  # continuous: no rounds
     assert "payload\\_kg: 500" in a and "← assigned" in a
     b = robot_details(scene, "B")
     assert "**No task**" in b and "meets no task" in b
     t = task_details(scene, "Transport Module")
-    assert "**Assigned** to C: round 0, works at steps 14–17" in t
+    assert "**Assigned** to C: works at steps 14–17" in t
     assert "**Suitability of C**: 0.899 (rules)" in t
     assert "✓ reach\\_m 2.8 m, needs ≥ 2.5 m" in t
     assert "- A: 0.000: fails terrain flat" in t  # a robot that cannot do it says why

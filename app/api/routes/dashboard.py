@@ -1,7 +1,7 @@
 """``/v1/dashboard``: what the dashboard's pages need beyond the resources themselves.
 
 * ``GET /v1/dashboard/choices`` — the closed sets a form offers (voting methods, planners,
-  statuses), read from the engine and the models, so no client keeps a copy of them.
+  schedules, statuses), read from the engine and the models, so no client keeps a copy of them.
 * ``GET /v1/dashboard/sites`` — a page of the caller's sites as summaries: grid, number of
   obstacles, robots and tasks, the latest plan and the owner's key name (five queries per
   page, whatever its length; never the obstacle cells).
@@ -18,6 +18,7 @@ from sqlalchemy import func, select
 from app.api.deps import CurrentUser, PageDep, SessionDep
 from app.api.errors import problem_responses
 from app.engine.assignment import DECISIONS
+from app.engine.pipeline import PlanOptions
 from app.engine.profiles import RobotSpec, TaskStatus
 from app.engine.schedule import PLANNERS
 from app.models import ApiKey, Plan, PlanStatus, Robot, Site, Task, UTCDatetime
@@ -36,9 +37,13 @@ class Choices(BaseModel):
     methods: list[Choice] = Field(description="`options.method` of a plan: the hybrid, the optimum, the six voting methods.")
     voting_methods: list[str] = Field(description="The methods whose votes a plan result shows (`votes.rounds[k].methods`).")
     planners: list[Choice] = Field(description="`options.planner` of a plan.")
+    schedules: list[Choice] = Field(description="`options.schedule` of a plan: continuous (the default) or rounds.")
     robot_statuses: list[str]
     task_statuses: list[str]
     plan_statuses: list[str]
+
+
+SCHEDULE_LABELS = {"continuous": "Continuous: each robot on its own timeline", "rounds": "Rounds (the paper's)"}
 
 
 def _label(value: str) -> str:
@@ -51,6 +56,8 @@ async def choices(_: CurrentUser) -> Any:
     voting = [m for m in DECISIONS if m not in ("hybrid", "optimal")]
     return Choices(methods=[Choice(value=m, label=_label(m)) for m in DECISIONS], voting_methods=voting,
                    planners=[Choice(value=p, label=p.upper()) for p in PLANNERS],
+                   schedules=[Choice(value=v, label=SCHEDULE_LABELS[v]) for v in get_args(
+                       PlanOptions.model_fields["schedule"].annotation)],
                    robot_statuses=list(get_args(RobotSpec.model_fields["status"].annotation)),
                    task_statuses=list(get_args(TaskStatus)), plan_statuses=list(get_args(PlanStatus)))
 

@@ -18,11 +18,13 @@ function planForm(page) {
   const {choices} = page.state;
   const method = select(choices.methods.map((m) => [m.value, m.label]), choices.methods[0].value);
   const planner = select(choices.planners.map((p) => [p.value, p.label]), choices.planners[0].value);
+  const schedule = select(choices.schedules.map((c) => [c.value, c.label]), choices.schedules[0].value);
   const w = input({inputmode: "decimal", placeholder: "1.2", size: "5"});
   const limit = input({inputmode: "decimal", placeholder: "server default", size: "8"});
   const seed = input({inputmode: "numeric", placeholder: "0", size: "5"});
   const llm = h("input", {type: "checkbox", checked: true, id: "plan-llm"});
-  const f = {method: field("Voting method", method, {hint: "Hybrid: all six methods vote; optimal: the best total suitability, no vote."}),
+  const f = {schedule: field("Schedule", schedule, {hint: "Continuous: a task starts when its robot is there and its dependencies are done; rounds: all robots move on together, round by round."}),
+    method: field("Voting method", method, {hint: "Hybrid: all six methods vote; optimal: the best total suitability, no vote."}),
     planner: field("Path planner", planner), w: field("w (ECBS)", w), time_limit_s: field("Time limit (s)", limit), seed: field("Seed", seed)};
   const llmWrap = h("div", {class: "field check"}, llm, h("label", {for: "plan-llm"}, "Use the LLM stage when one is configured"));
   const form = h("form", {class: "plan-form", "aria-label": "Run a plan", novalidate: true});
@@ -34,7 +36,7 @@ function planForm(page) {
   form.addEventListener("submit", async (event) => {
     event.preventDefault();
     errors.clear();
-    const options = {method: method.value, planner: planner.value, llm: llm.checked};
+    const options = {schedule: schedule.value, method: method.value, planner: planner.value, llm: llm.checked};
     for (const [key, control] of [["w", w], ["time_limit_s", limit], ["seed", seed]]) {
       const value = numberOrText(control.value);
       if (value !== undefined) options[key] = value;
