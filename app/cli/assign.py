@@ -13,6 +13,7 @@ from app.cli.inputs import options_from, scenario_from_file
 from app.cli.paths import OutputFile
 from app.engine.assignment import DECISIONS, AssignmentResult, AssignOptions, assign as run_assign
 from app.engine.suitability import SuitabilityMatrix, compute_suitability
+from app.engine.voting import ranking_text
 
 _OPTION_FLAGS = {
     "method": "--method", "seed": "--seed", "approval_threshold": "--approval-threshold",
@@ -55,8 +56,8 @@ def _table(matrix: SuitabilityMatrix, result: AssignmentResult) -> str:
         names = list(rnd.methods)
         header = ["cand", "total", "quality", "min", *[n[:10] for n in names], "hybrid", "generators"]
         rows = []
-        position = {name: {c: k + 1 for k, c in enumerate(res.ranking)} for name, res in rnd.methods.items()}
-        hyb_pos = {c: k + 1 for k, c in enumerate(h.ranking)}
+        position = {name: _places(res.tiers) for name, res in rnd.methods.items()}
+        hyb_pos = _places(h.tiers)
         for c in rnd.candidates:
             rows.append([str(c.id), f"{c.total:.3f}", f"{c.quality:.4f}", f"{c.min_score:.2f}",
                          *[str(position[n][c.id]) for n in names], str(hyb_pos[c.id]), ",".join(c.generators)])
@@ -64,6 +65,9 @@ def _table(matrix: SuitabilityMatrix, result: AssignmentResult) -> str:
         lines.append("  " + "  ".join(x.ljust(w) for x, w in zip(header, widths)))
         for row in rows:
             lines.append("  " + "  ".join(x.ljust(w) for x, w in zip(row, widths)))
+        for name, res in rnd.methods.items():
+            lines.append(f"  {name}: {ranking_text(res.tiers)}")
+        lines.append(f"  hybrid: {ranking_text(h.tiers)}")
         if rnd.adjudication:
             lines.append(f"  adjudication: {json.dumps(rnd.adjudication, ensure_ascii=False)}")
         for d in rnd.deferred:
@@ -82,6 +86,11 @@ def _table(matrix: SuitabilityMatrix, result: AssignmentResult) -> str:
     lines.append(f"Total suitability {m['total_suitability']:.4f} = {m['quality']:.4f} × the rounds' optima "
                  f"({m['optimal_total_suitability']:.4f}), {m['rounds']} round(s)")
     return "\n".join(lines)
+
+
+def _places(tiers: tuple[tuple[int, ...], ...]) -> dict[int, str]:
+    """Each candidate's place in a weak order: ``2=`` when it shares the place (ties as ties)."""
+    return {c: f"{k + 1}=" if len(tier) > 1 else str(k + 1) for k, tier in enumerate(tiers) for c in tier}
 
 
 @click.command("assign")
