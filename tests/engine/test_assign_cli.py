@@ -116,3 +116,17 @@ def test_assign_refuses_an_out_in_a_missing_directory_before_assigning(runner, t
     out = runner.invoke(main, ["assign", str(TABLE_1), "--out", str(tmp_path / "nowhere" / "a.json")])
     assert out.exit_code == 2 and "'--out'" in out.output and "does not exist" in out.output
     assert not (tmp_path / "nowhere").exists()
+
+
+def test_assign_table_shows_ties_as_ties(runner):
+    from tests.engine.test_pipeline import CONSTRUCTION
+
+    out = runner.invoke(main, ["assign", str(CONSTRUCTION), "--format", "table"])
+    assert out.exit_code == 0, out.stderr
+    doc = json.loads(runner.invoke(main, ["assign", str(CONSTRUCTION)]).stdout)
+    round0 = doc["votes"]["rounds"][0]
+    for name, res in round0["methods"].items():
+        assert f"  {name}: {res['ranking_text']}" in out.stdout
+    assert f"  hybrid: {round0['hybrid']['ranking_text']}" in out.stdout
+    if any(len(res["tiers"][0]) > 1 for res in round0["methods"].values()):
+        assert "1=" in out.stdout  # a place shared by tied candidates
