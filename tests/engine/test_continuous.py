@@ -76,6 +76,11 @@ def test_the_bundled_site_beats_the_dispatcher_and_keeps_the_rounds_fit():
     assert m["total_suitability"] >= 0.98 * rounds["metrics"]["total_suitability"]
     assert m["estimated_makespan"] <= m["makespan"]
     assert m["search"]["events"] >= 1 and m["validation"]["valid"]
+    # 30 robots: joint coordination, every event's paths proved optimal by CBS
+    assert m["search"]["mode"] == "joint" and m["search"]["fallbacks"] == 0
+    assert m["search"]["optimal_events"] == m["search"]["events"]
+    assert all(e["solver"] == "cbs" and e["status"] == "optimal" and e["bound"] == 1.0
+               for e in m["search"]["events_detail"])
 
 
 @pytest.mark.parametrize("scenario", [

@@ -105,10 +105,15 @@ class EventRecord:
     expanded: int = 0
     fallback: str | None = None
     parked: list[dict[str, Any]] = field(default_factory=list)
+    status: str | None = None  # joint: the search's status (optimal, bounded)
+    bound: float | None = None  # joint: what its paths guarantee (1 = optimal for the event's goals)
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {"time": self.time, "replanned": self.replanned, "solver": self.solver,
                                "runtime_s": round(self.runtime_s, 4), "expanded": self.expanded}
+        if self.status is not None:
+            out["status"] = self.status
+            out["bound"] = None if self.bound is None else round(self.bound, 6)
         if self.fallback:
             out["fallback"] = self.fallback
         if self.parked:
@@ -521,6 +526,9 @@ class _Lifelong:
             self.table.add_path(r, cells, t)
             self._commit(r, t, cells)
         record.solver = str(result.get("algo", "cbs"))
+        record.status = result.get("status")
+        record.bound = result.get("bound")
+        record.replanned = len(self.agents)
         return True
 
     # ------------------------------------------------------------------ the loop
@@ -687,6 +695,7 @@ def plan_lifelong(grid: Grid, names: Sequence[str], starts: Sequence[Cell], agen
     except _Stop as stop:
         failure = stop.failure
     stats = {"mode": chosen, "events": len(state.events), "runtime_s": round(clock() - t_start, 4),
+             "optimal_events": sum(1 for e in state.events if e.status == "optimal"),
              "fallbacks": sum(1 for e in state.events if e.fallback),
              "parked": sum(len(e.parked) for e in state.events),
              "expanded": sum(e.expanded for e in state.events)}

@@ -181,7 +181,7 @@ def joint_planner(grid: Grid, *, planner: str, w: float, fallback: bool,
             tried.append(f"{algo}{'' if algo == 'cbs' else f'({weight:g})'} {result.status}")
             if result.solved and result.paths is not None:
                 return {"paths": result.paths, "algo": algo if algo == "cbs" else f"ecbs({weight:g})",
-                        "expanded": expanded}
+                        "expanded": expanded, "status": result.status, "bound": result.bound}
             if result.stopped_by == "cancel":
                 break
         return {"paths": None, "expanded": expanded,
