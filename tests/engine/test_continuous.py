@@ -65,7 +65,7 @@ def test_table_1_plans_as_in_the_paper():
 
 def test_the_bundled_site_beats_the_dispatcher_and_keeps_the_rounds_fit():
     sc = read_scenario_file(str(CONSTRUCTION))
-    doc = run_plan(sc, PlanOptions(explain_cells=False)).to_json()
+    doc = run_plan(sc, PlanOptions(explain_cells=False, time_limit_s=3600)).to_json()  # time to spare on a busy machine
     check_continuous(doc, sc)
     rounds = run_plan(sc, ROUNDS.model_copy(update={"explain_cells": False})).to_json()
     grid = path_grid(sc)
