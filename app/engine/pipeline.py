@@ -368,7 +368,8 @@ def run_plan(
         result = assign_continuous(
             scenario, matrix, grid, method=options.method, quality_floor=options.quality_floor,
             params=options.voting_params(), adjudicator=adjudicator if options.llm else None,
-            adjudication_margin=options.adjudication_margin, time_limit_s=options.schedule_time_limit_s)
+            adjudication_margin=options.adjudication_margin, time_limit_s=options.schedule_time_limit_s,
+            seed=options.seed)
     seconds["assignment"] = clock() - t0
     for key in ("travel", "candidates", "voting"):
         seconds[key] = result.stage_seconds.get(key, 0.0)

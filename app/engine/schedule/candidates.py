@@ -152,7 +152,7 @@ def _by_fit(problem: ScheduleProblem, rule: str, floor: float, deadline: float |
 
 
 def schedule_candidates(problem: ScheduleProblem, *, quality_floor: float = 0.99, rules: tuple[str, ...] = RULES,
-                        improve_best: int = 2, deadline: float | None = None) -> CandidateSet:
+                        improve_best: int = 2, deadline: float | None = None, seed: int = 0) -> CandidateSet:
     """The candidate set of ``problem`` (see the module docstring)."""
     t0 = time.perf_counter()
     stats: dict[str, Any] = {}
@@ -195,7 +195,7 @@ def schedule_candidates(problem: ScheduleProblem, *, quality_floor: float = 0.99
     for cand in pool:
         if deadline is not None and time.perf_counter() > deadline:
             break
-        seqs, timing, used = improve(problem, cand.seqs, floor=floor, max_evals=budget, deadline=deadline)
+        seqs, timing, used = improve(problem, cand.seqs, floor=floor, max_evals=budget, deadline=deadline, seed=seed)
         evals += used
         name = f"{cand.generators[0]} + {LOCAL_SEARCH}"
         if seqs in merged:

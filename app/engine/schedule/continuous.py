@@ -99,7 +99,7 @@ class ContinuousAssignment:
 def assign_continuous(scenario: Scenario, matrix: SuitabilityMatrix, grid: Grid, *, method: str = "hybrid",
                       quality_floor: float = 0.99, params: VotingParams = VotingParams(),
                       adjudicator: Adjudicator | None = None, adjudication_margin: float = 0.05,
-                      time_limit_s: float | None = None) -> ContinuousAssignment:
+                      time_limit_s: float | None = None, seed: int = 0) -> ContinuousAssignment:
     """Candidates and the vote (see the module docstring). ``time_limit_s`` bounds the candidates'
     generation and local search (the reference schedule is always made)."""
     clock = time.perf_counter
@@ -108,7 +108,7 @@ def assign_continuous(scenario: Scenario, matrix: SuitabilityMatrix, grid: Grid,
     problem = ScheduleProblem.build(scenario, part, grid)
     t1 = clock()
     deadline = None if time_limit_s is None else t0 + time_limit_s
-    cs = schedule_candidates(problem, quality_floor=quality_floor, deadline=deadline)
+    cs = schedule_candidates(problem, quality_floor=quality_floor, deadline=deadline, seed=seed)
     t2 = clock()
     decision = decide(problem, cs, method=method, params=params, adjudicator=adjudicator,
                       adjudication_margin=adjudication_margin, site=scenario.site.description)

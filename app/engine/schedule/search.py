@@ -33,6 +33,8 @@ from .problem import ScheduleProblem
 from .timing import Sequences, Timing, evaluate
 
 MOVE_ROBOTS = 8  # robots tried per chain task, the nearest in time first
+KICK_MOVES = 2  # random moves of one kick of the iterated local search
+KICKS_WITHOUT_GAIN = 12  # the iterated search stops after this many kicks in a row gave nothing
 
 
 def critical_chain(problem: ScheduleProblem, seqs: Sequences, timing: Timing) -> list[int]:
@@ -117,37 +119,81 @@ def _total(problem: ScheduleProblem, seqs: Sequences) -> float:
     return float(sum(problem.score[i, j] for i, seq in enumerate(seqs) for j in seq))
 
 
+def _allowed(problem: ScheduleProblem, cand: Sequences, floor: float) -> bool:
+    if floor > 0 and _total(problem, cand) < floor - 1e-9:
+        return False
+    return not problem.first or problem.keeps_first(cand)
+
+
+def _descend(problem: ScheduleProblem, seqs: Sequences, timing: Timing, floor: float, budget: list[int],
+             deadline: float | None) -> tuple[Sequences, Timing]:
+    """First-improvement descent from ``seqs`` while ``budget[0]`` evaluations remain."""
+    best_key = (timing.makespan, timing.flow)
+    improved = True
+    while improved and budget[0] > 0:
+        improved = False
+        for cand in _neighbours(problem, seqs, timing, critical_chain(problem, seqs, timing)):
+            if budget[0] <= 0 or (deadline is not None and time.perf_counter() > deadline):
+                budget[0] = 0
+                break
+            if not _allowed(problem, cand, floor):
+                continue
+            budget[0] -= 1
+            t2 = evaluate(problem, cand)
+            if t2.feasible and (t2.makespan, t2.flow) < best_key:
+                seqs, timing, best_key = cand, t2, (t2.makespan, t2.flow)
+                improved = True
+                break
+    return seqs, timing
+
+
+def _kick(problem: ScheduleProblem, seqs: Sequences, timing: Timing, floor: float, rng: np.random.Generator,
+          moves: int) -> Sequences | None:
+    """``moves`` random neighbours in a row (moves and swaps of tasks on the critical chain, each
+    kept feasible and above the floor): the perturbation of the iterated local search."""
+    out = seqs
+    tm = timing
+    for _ in range(moves):
+        options = [c for c in _neighbours(problem, out, tm, critical_chain(problem, out, tm)) if _allowed(problem, c, floor)]
+        rng.shuffle(options)  # type: ignore[arg-type]
+        for cand in options[:8]:
+            t2 = evaluate(problem, cand)
+            if t2.feasible:
+                out, tm = cand, t2
+                break
+        else:
+            return None
+    return out
+
+
 def improve(problem: ScheduleProblem, seqs: Sequences, *, floor: float = 0.0, max_evals: int = 2000,
-            deadline: float | None = None) -> tuple[Sequences, Timing, int]:
+            deadline: float | None = None, seed: int = 0) -> tuple[Sequences, Timing, int]:
     """The improved schedule, its timing and the evaluations used (see the module docstring).
     ``seqs`` itself must be feasible; ``floor``: the least total suitability a kept move may
-    leave."""
+    leave. After the first local optimum the search goes on as an *iterated* local search
+    (Lourenço, Martin & Stützle, "Iterated local search", Handbook of Metaheuristics, 2003)
+    while evaluations remain: it kicks the best schedule so far with two random neighbouring
+    moves (seeded by ``seed``: deterministic) and descends again, keeping the better optimum."""
     timing = evaluate(problem, seqs)
     if not timing.feasible:
         raise ValueError("improve: the schedule to improve cannot be carried out (its waits form a cycle)")
-    best_key = (timing.makespan, timing.flow)
-    evals = 0
-    improved = True
-    while improved and evals < max_evals:
-        improved = False
-        chain = critical_chain(problem, seqs, timing)
-        for cand in _neighbours(problem, seqs, timing, chain):
-            if evals >= max_evals or (deadline is not None and time.perf_counter() > deadline):
-                return seqs, timing, evals
-            if floor > 0 and _total(problem, cand) < floor - 1e-9:
-                continue
-            if problem.first and not problem.keeps_first(cand):
-                continue
-            evals += 1
-            t2 = evaluate(problem, cand)
-            if not t2.feasible:
-                continue
-            key = (t2.makespan, t2.flow)
-            if key < best_key:
-                seqs, timing, best_key = cand, t2, key
-                improved = True
-                break
-    return seqs, timing, evals
+    budget = [max_evals]
+    best, best_t = _descend(problem, seqs, timing, floor, budget, deadline)
+    rng = np.random.default_rng(seed)
+    stale = 0
+    while budget[0] > 0 and stale < KICKS_WITHOUT_GAIN:
+        if deadline is not None and time.perf_counter() > deadline:
+            break
+        kicked = _kick(problem, best, best_t, floor, rng, KICK_MOVES)
+        if kicked is None:
+            break
+        budget[0] -= KICK_MOVES
+        cand, cand_t = _descend(problem, kicked, evaluate(problem, kicked), floor, budget, deadline)
+        if (cand_t.makespan, cand_t.flow) < (best_t.makespan, best_t.flow):
+            best, best_t, stale = cand, cand_t, 0
+        else:
+            stale += 1
+    return best, best_t, max_evals - budget[0]
 
 
 __all__ = ["critical_chain", "improve"]
