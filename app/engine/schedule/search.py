@@ -13,8 +13,10 @@ previous task, or the previous work on its cell):
 * **re-sequence**: move a chain task one place earlier or later in its robot's sequence.
 
 A move is kept when the schedule stays feasible (no cycle of waits), its total suitability
-stays ≥ ``floor``, and (makespan, Σ ends) decreases. The search stops at a local optimum or
-after ``max_evals`` evaluations (each O(m log n), :func:`~.timing.evaluate`), so it is
+stays ≥ ``floor``, and (makespan, Σ ends) decreases. At a local optimum the search is iterated
+(random kicks of two moves from the best schedule so far, then a new descent) until
+``max_evals`` evaluations (each O(m log n), :func:`~.timing.evaluate`) are spent or
+:data:`KICKS_WITHOUT_GAIN` kicks in a row gave nothing; the kicks are seeded, so it is
 deterministic; ``deadline`` (a ``time.perf_counter()`` value) stops it early on a slow
 machine, the only source of run-to-run difference. Neighbourhoods of this kind are the
 standard improvement step of vehicle-routing and parallel-machine heuristics (relocate /
