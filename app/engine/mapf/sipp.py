@@ -41,13 +41,6 @@ class SippStopped(Exception):
         self.reason = reason
 
 
-def _gap(starts: list[int], ends: list[int], k: int) -> tuple[int, int]:
-    """The k-th safe interval of a cell whose reserved intervals are ``starts``/``ends``."""
-    lo = ends[k - 1] + 1 if k > 0 else 0
-    hi = starts[k] - 1 if k < len(starts) else FOREVER
-    return lo, hi
-
-
 def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0: int, goal: int,
          h: np.ndarray | Sequence[int], *, deadline: float | None = None,
          cancel: Callable[[], bool] | None = None, stats: dict[str, int] | None = None) -> list[int] | None:
@@ -58,7 +51,7 @@ def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0
     the goal (negative: unreachable). ``start`` must be free at ``t0``. Raises
     :class:`SippStopped` at the deadline or on cancel (polled at the first expansion and every 2048 after).
     """
-    res_starts, res_ends = table.starts, table.ends
+    res_starts, res_ends, agents = table.starts, table.ends, table.agents
     empty: list[int] = []
     gs, ge = res_starts.get(goal, empty), res_ends.get(goal, empty)
     if gs and ge[-1] >= FOREVER:
@@ -70,52 +63,57 @@ def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0
     k0 = bisect_left(se, t0)  # the first reserved interval ending at or after t0
     if k0 < len(ss) and ss[k0] <= t0:
         raise ValueError(f"sipp: the start cell {start} is taken at time {t0}")
-    best: dict[tuple[int, int], int] = {(start, k0): t0}
-    parent: dict[tuple[int, int], tuple[int, int, int]] = {}
-    heap: list[tuple[int, ...]] = [(t0 + h0, -t0, 0, start, k0, -1, 0, 0)]
+    hl = h.tolist() if isinstance(h, np.ndarray) else list(h)
+    size = len(neighbors)
+    # a state (cell v, safe interval k) is the int v + size·k
+    best: dict[int, int] = {start + size * k0: t0}
+    parent: dict[int, tuple[int, int]] = {}  # state → (previous state, its time)
+    heap: list[tuple[int, ...]] = [(t0 + h0, -t0, 0, start, k0, -1, 0, 0, 0, 0)]
     counter = 0
     expanded = 0
     push, pop = heapq.heappush, heapq.heappop
-    agents = table.agents
 
-    def move(u: int, ku: int, g: int, v: int, k: int, hv: int) -> None:
+    def move(u_state: int, g: int, latest: int, next_u: int, next_u_agent: int, v: int, k: int, hv: int) -> None:
         """Arrive on v in its safe interval k or, failing that, in a later one; the intervals
         after the first that works are pushed as one lazy continuation (so a move out of an
-        interval that never ends does not push every later interval of v)."""
+        interval that never ends does not push every later interval of v). ``latest``: the last
+        step the move may arrive (u's interval ends one before); ``next_u``/``next_u_agent``:
+        who enters u after its interval, and when (a swap with it is refused)."""
         nonlocal counter
-        us = res_starts.get(u, empty)
-        bu = _gap(us, res_ends.get(u, empty), ku)[1]
-        latest = bu + 1 if bu < FOREVER else FOREVER  # the last time step the move may arrive
-        next_u_start = us[ku] if ku < len(us) else FOREVER  # when someone enters u after this gap
         vs, ve = res_starts.get(v, empty), res_ends.get(v, empty)
-        while k <= len(vs):
-            lo, hi = _gap(vs, ve, k)
+        n = len(vs)
+        g1 = g + 1
+        while k <= n:
+            lo = ve[k - 1] + 1 if k > 0 else 0
             if lo > latest:
                 return
-            t = g + 1 if g + 1 > lo else lo
-            if t <= hi and t <= latest and not (t == next_u_start and k > 0 and ve[k - 1] == t - 1
-                                                and agents[v][k - 1] == agents[u][ku]):  # a swap
-                key = (v, k)
+            hi = vs[k] - 1 if k < n else FOREVER
+            t = g1 if g1 > lo else lo
+            if t <= hi and t <= latest and not (t == next_u and k > 0 and lo == t
+                                                and agents[v][k - 1] == next_u_agent):  # a swap
+                key = v + size * k
                 if t < best.get(key, FOREVER):
                     best[key] = t
-                    parent[key] = (u, ku, g)
+                    parent[key] = (u_state, g)
                     counter += 1
-                    push(heap, (t + hv, -t, counter, v, k, -1, 0, 0))
-                if k < len(vs):
-                    lo2 = _gap(vs, ve, k + 1)[0]
+                    push(heap, (t + hv, -t, counter, v, k, -1, 0, 0, 0, 0))
+                if k < n:
+                    lo2 = ve[k] + 1
                     if lo2 <= latest:
+                        t2 = g1 if g1 > lo2 else lo2
                         counter += 1
-                        push(heap, (max(g + 1, lo2) + hv, -max(g + 1, lo2), counter, v, k + 1, u, ku, g))
+                        push(heap, (t2 + hv, -t2, counter, v, k + 1, u_state, g, latest, next_u, next_u_agent))
                 return
             k += 1
 
     while heap:
-        f, ng, _, v0, k0_, cu, cku, cg = pop(heap)
-        if cu >= 0:  # a lazy continuation: v0's interval k0_ and later ones, from (cu, cku) at cg
-            move(cu, cku, cg, v0, k0_, int(h[v0]))
+        f, ng, _, v0, k0_, cu, cg, clatest, cnext, cagent = pop(heap)
+        if cu >= 0:  # a lazy continuation: v0's interval k0_ and later ones, from state cu at cg
+            move(cu, cg, clatest, cnext, cagent, v0, k0_, hl[v0])
             continue
         u, ku, g = v0, k0_, -ng
-        if best.get((u, ku), FOREVER) < g:
+        state = u + size * ku
+        if best.get(state, FOREVER) < g:
             continue
         expanded += 1
         if expanded & 2047 == 1:
@@ -123,30 +121,35 @@ def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0
                 raise SippStopped("time_limit")
             if cancel is not None and cancel():
                 raise SippStopped("cancel")
-        if u == goal and _gap(res_starts.get(u, empty), res_ends.get(u, empty), ku)[1] >= FOREVER:
-            if stats is not None:
-                stats["expanded"] = stats.get("expanded", 0) + expanded
-            return _path((u, ku), g, parent, start, t0)
+        us = res_starts.get(u, empty)
+        if ku < len(us):
+            next_u, next_u_agent = us[ku], agents[u][ku]
+            latest = next_u  # u is free until next_u − 1: the move may arrive at next_u
+        else:
+            if u == goal:
+                if stats is not None:
+                    stats["expanded"] = stats.get("expanded", 0) + expanded
+                return _path(state, g, parent, size, start, t0)
+            next_u, next_u_agent, latest = FOREVER, -1, FOREVER
+        g2 = g + 2
         for v in neighbors[u]:
-            hv = int(h[v])
+            hv = hl[v]
             if hv >= 0:
-                move(u, ku, g, v, bisect_left(res_starts.get(v, empty), g + 2), hv)
+                move(state, g, latest, next_u, next_u_agent, v, bisect_left(res_starts.get(v, empty), g2), hv)
     if stats is not None:
         stats["expanded"] = stats.get("expanded", 0) + expanded
     return None
 
 
-def _path(end: tuple[int, int], t_end: int, parent: dict[tuple[int, int], tuple[int, int, int]],
-          start: int, t0: int) -> list[int]:
+def _path(end: int, t_end: int, parent: dict[int, tuple[int, int]], size: int, start: int, t0: int) -> list[int]:
     """Cells per time step from ``t0`` to ``t_end`` along the parent links (waits filled in)."""
     hops: list[tuple[int, int]] = []  # (cell, arrival time), last first
-    key, t = end, t_end
+    state, t = end, t_end
     while True:
-        hops.append((key[0], t))
-        if key not in parent:
+        hops.append((state % size, t))
+        if state not in parent:
             break
-        u, ku, g = parent[key]
-        key, t = (u, ku), g
+        state, t = parent[state]
     hops.reverse()
     cells: list[int] = []
     for cell, arrive in hops:
