@@ -183,3 +183,29 @@ def joint():
     from app.engine.schedule.continuous import joint_planner
 
     return lambda grid: joint_planner(grid, planner="cbs", w=1.2, fallback=True)
+
+
+def test_a_plan_short_of_time_stops_shortening_detours_and_says_so():
+    g = Grid(12, 6)
+    used: set[tuple[int, int]] = set()
+    visits: dict[int, list[Visit]] = {}
+    for r in range(6):
+        out = []
+        for k in range(4):
+            c = (3 + (r * 5 + k * 3) % 9, (r + k) % 6)
+            while c in used:
+                c = ((c[0] + 1) % 12, c[1])
+            used.add(c)
+            out.append(V(f"t{r}_{k}", c, 2, order=k * 10 + r))
+        visits[r] = out
+    starts = [(0, y) for y in range(6)]
+
+    def run(limit: float):
+        ticks = iter(range(10**7))  # a clock that advances one unit per reading: a slow machine
+        return plan_lifelong(g, [f"r{i}" for i in range(6)], starts, list(range(6)), visits, mode="prioritized",
+                             time_limit_s=limit, clock=lambda: next(ticks))
+    tight, ample = run(100), run(10**6)
+    check(g, starts, tight, visits)
+    assert "detours are no longer shortened" in tight.stats["degraded"]
+    assert "degraded" not in ample.stats
+    assert tight.stats["searches"] >= len(visits)

@@ -175,6 +175,7 @@ class _Lifelong:
         self.visits = {r: list(visits.get(r, [])) for r in self.agents}
         self.mode = mode
         self.deadline = deadline
+        self.started_at = clock()
         self.cancel = cancel
         self.clock = clock
         self.joint = joint
@@ -190,7 +191,10 @@ class _Lifelong:
         self.started: dict[int, int | None] = {r: None for r in self.agents}
         self.stalled: set[int] = set()  # robots whose goal is walled in by robots at work: re-tried at every event
         self.staged: dict[int, int] = {}  # robot → the cell it waits next to
-        self.clear_done = True  # a robot done with its work leaves a busy spot (measured: half the path time at 1,000 robots)
+        self.clear_done = True
+        self.detours = True  # asking waiting robots to step aside for a long detour (off when time runs short)
+        self.degraded: str | None = None
+        self.counts = {"searches": 0, "no_path": 0, "detours": 0}  # a robot done with its work leaves a busy spot (measured: half the path time at 1,000 robots)
         self.waiting: dict[int, list[int]] = {}
         self.table = Reservations()
         for r in self.agents:
@@ -430,9 +434,10 @@ class _Lifelong:
         goal = self.goal[r]
         here = self.position(r, t)
         dropped = self.table.release_from(r, t)
+        self.counts["searches"] += 1
         try:
             cells = sipp(self.neighbors, self.table, here, t, goal, self.heuristic(goal), deadline=self.deadline,
-                         cancel=self.cancel, stats=stats)
+                         cancel=self.cancel, stats=stats, clock=self.clock)
         except SippStopped as exc:
             self.table.restore(r, t, dropped)
             kind = "cancelled" if exc.reason == "cancel" else "timeout"
@@ -440,6 +445,7 @@ class _Lifelong:
                                         f"'{self.names[r]}'" if kind == "timeout" else f"step {t}: cancelled",
                                         self.names[r])) from None
         if cells is None:
+            self.counts["no_path"] += 1
             self.table.restore(r, t, dropped)
             line, blockers = self._blockers(r, here, goal, t) if tries > 0 else ([], [])
             blockers = [q for q in blockers if q not in protect]
@@ -452,11 +458,12 @@ class _Lifelong:
             self.stalled.add(r)
             return
         extra = len(cells) - 1 - int(self.heuristic(goal)[here])
-        if tries > 0 and extra > DETOUR_STEPS and extra > DETOUR_SHARE * (len(cells) - 1):
+        if self.detours and tries > 0 and extra > DETOUR_STEPS and extra > DETOUR_SHARE * (len(cells) - 1):
             # a long way round robots that only wait: ask them to step aside, then plan again
             line, blockers = self._blockers(r, here, goal, t)
             blockers = [q for q in blockers if q not in protect and self._can_yield(q)]
             if blockers:
+                self.counts["detours"] += 1
                 self.table.restore(r, t, dropped)
                 for q in blockers:
                     self._park(q, t, avoid=line)
@@ -638,8 +645,24 @@ class _Lifelong:
                 if self.visit(r) is not None:
                     self.desire(r, t)
             self.event(t)
+            self._pace(t)
             if progress is not None:
                 progress({"event": "window", "time": t, "done": len(self.task_end), "tasks": self.total_tasks})
+
+    def _pace(self, t: int) -> None:
+        """When the tasks left will not fit in the time left at the pace so far, stop asking
+        waiting robots to step aside for detours (their extra searches): longer paths, a plan on
+        time. Recorded in the stats (``degraded``)."""
+        if not self.detours or not self.task_end:
+            return
+        now = self.clock()
+        spent = now - self.started_at
+        left = self.deadline - now
+        projected = spent * (self.total_tasks - len(self.task_end)) / len(self.task_end)
+        if spent > 0.1 * (self.deadline - self.started_at) and projected > 0.8 * left:
+            self.detours = False
+            self.degraded = (f"from step {t}: detours are no longer shortened (the {self.total_tasks - len(self.task_end)} "
+                             f"tasks left would not fit in the {left:.1f} s left at the pace so far)")
 
     def _stuck(self, t: int) -> LifelongFailure:
         waiting = [(r, self.wants(r)) for r in self.agents if self.visit(r) is not None]
@@ -698,7 +721,9 @@ def plan_lifelong(grid: Grid, names: Sequence[str], starts: Sequence[Cell], agen
              "optimal_events": sum(1 for e in state.events if e.status == "optimal"),
              "fallbacks": sum(1 for e in state.events if e.fallback),
              "parked": sum(len(e.parked) for e in state.events),
-             "expanded": sum(e.expanded for e in state.events)}
+             "expanded": sum(e.expanded for e in state.events), **state.counts}
+    if state.degraded:
+        stats["degraded"] = state.degraded
     state.executed.sort(key=lambda e: (e.start, e.robot))
     return LifelongPlan(list(names), state.timelines(names, starts), state.executed, state.events, chosen, failure, stats)
 

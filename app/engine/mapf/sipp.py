@@ -43,7 +43,8 @@ class SippStopped(Exception):
 
 def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0: int, goal: int,
          h: np.ndarray | Sequence[int], *, deadline: float | None = None,
-         cancel: Callable[[], bool] | None = None, stats: dict[str, int] | None = None) -> list[int] | None:
+         cancel: Callable[[], bool] | None = None, stats: dict[str, int] | None = None,
+         clock: Callable[[], float] = time.perf_counter) -> list[int] | None:
     """The path of one agent from ``start`` at time ``t0`` to ``goal`` (see the module docstring).
 
     ``neighbors[v]``: the free cells one move from v; ``table``: the other agents' reservations
@@ -117,7 +118,7 @@ def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0
             continue
         expanded += 1
         if expanded & 2047 == 1:
-            if deadline is not None and time.perf_counter() >= deadline:
+            if deadline is not None and clock() >= deadline:
                 raise SippStopped("time_limit")
             if cancel is not None and cancel():
                 raise SippStopped("cancel")
