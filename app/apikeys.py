@@ -2,7 +2,7 @@
 
 A key is ``hvbta_`` followed by 43 URL-safe characters (256 random bits). Only its
 SHA-256 is stored: a key this random needs no salt or slow hash, and the lookup is
-one indexed equality. ``last_used_at`` is written at most once a minute per key, so
+one indexed equality (:mod:`app.api.auth`). ``last_used_at`` is written at most once a minute per key, so
 reads stay reads.
 """
 
@@ -12,7 +12,8 @@ import hashlib
 import secrets
 from datetime import timedelta
 
-from sqlmodel import Session, select
+from sqlalchemy import Engine, or_, update
+from sqlmodel import Session
 
 from app.models import ApiKey, Role, utcnow
 
@@ -29,8 +30,9 @@ def new_key() -> str:
     return KEY_PREFIX + secrets.token_urlsafe(32)
 
 
-def create_key(session: Session, name: str, role: str) -> tuple[ApiKey, str]:
-    """Store a new key and return it with its plain text (shown once, never stored)."""
+def create_key(session: Session, name: str, role: str, *, commit: bool = True) -> tuple[ApiKey, str]:
+    """Store a new key and return it with its plain text (shown once, never stored); ``commit=False``
+    leaves the commit to the caller's transaction."""
     name = name.strip()
     if not name:
         raise ValueError("name: must not be empty")
@@ -41,25 +43,24 @@ def create_key(session: Session, name: str, role: str) -> tuple[ApiKey, str]:
     key = new_key()
     row = ApiKey(name=name, role=role, key_hash=hash_key(key), prefix=key[: len(KEY_PREFIX) + 6])  # type: ignore[arg-type]
     session.add(row)
-    session.commit()
+    if commit:
+        session.commit()
+    else:
+        session.flush()
     session.refresh(row)
     return row, key
 
 
-def authenticate(session: Session, key: str) -> ApiKey | None:
-    """The live (not revoked) key ``key``, or None. Touches ``last_used_at``."""
-    row = session.exec(select(ApiKey).where(ApiKey.key_hash == hash_key(key))).first()
-    if row is None or row.revoked_at is not None:
-        return None
+def touch(engine: Engine, key_id: int) -> None:
+    """Record that key ``key_id`` was used now, unless it was within :data:`LAST_USED_RESOLUTION`
+    (one conditional ``UPDATE`` in its own transaction, so readers never hold a write)."""
     now = utcnow()
-    last = row.last_used_at
-    if last is not None and last.tzinfo is None:  # SQLite returns naive UTC
-        last = last.replace(tzinfo=now.tzinfo)
-    if last is None or now - last > LAST_USED_RESOLUTION:
-        row.last_used_at = now
-        session.add(row)
+    with Session(engine) as session:
+        session.exec(update(ApiKey).where(  # type: ignore[call-overload]
+            ApiKey.id == key_id,
+            or_(ApiKey.last_used_at.is_(None), ApiKey.last_used_at < now - LAST_USED_RESOLUTION),  # type: ignore[union-attr]
+        ).values(last_used_at=now))
         session.commit()
-    return row
 
 
 def revoke_key(session: Session, key_id: int) -> ApiKey | None:

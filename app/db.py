@@ -6,11 +6,6 @@ viewer can share the embedded default. The schema is only ever created by the
 Alembic migrations in ``migrations/`` (:func:`migrate`), never by
 ``create_all``, so the database and :mod:`app.models` cannot drift apart
 unnoticed (``tests/api/test_migrations.py`` compares them).
-
-A transaction that changes robots or tasks must raise their site's ``revision``
-(:func:`app.documents.touch`); committing one that does not raises
-:class:`UntouchedSiteError`, so a writer that forgets cannot serve stale cached
-pages unnoticed.
 """
 
 from __future__ import annotations
@@ -113,51 +108,3 @@ def current_revision(engine: Engine) -> str | None:
 
     with engine.connect() as conn:
         return MigrationContext.configure(conn).get_current_revision()
-
-
-# --------------------------------------------------------------------------- revision guard
-
-_CHANGED, _TOUCHED = "hvbta.changed_sites", "hvbta.touched_sites"
-
-
-class UntouchedSiteError(RuntimeError):
-    """Robots or tasks changed in a transaction that did not raise their site's revision."""
-
-
-def mark_touched(session: Session | None, site_id: int | None) -> None:
-    """Record that this transaction raised the revision of site ``site_id`` (see :func:`app.documents.touch`)."""
-    if session is not None and site_id is not None:
-        session.info.setdefault(_TOUCHED, set()).add(site_id)
-
-
-def _note_flush(session: Session, _context: Any) -> None:
-    """Remember which sites' robots or tasks changed; a site created here counts as touched."""
-    from app.models import Robot, Site, Task
-
-    changed = session.info.setdefault(_CHANGED, set())
-    for obj in (*session.new, *session.deleted, *session.dirty):
-        if isinstance(obj, Robot | Task) and (obj not in session.dirty or session.is_modified(obj)):
-            changed.add(obj.site_id)
-        elif isinstance(obj, Site) and obj in session.new:
-            mark_touched(session, obj.id)
-
-
-def _check_touched(session: Session) -> None:
-    session.flush()  # before_commit comes before the final flush: note it first
-    missing = session.info.get(_CHANGED, set()) - session.info.get(_TOUCHED, set())
-    _forget(session)
-    if missing:
-        raise UntouchedSiteError(
-            f"robots or tasks of site {sorted(missing)} changed without app.documents.touch(site): "
-            "the site's revision must rise with them (list pages are cached by it)"
-        )
-
-
-def _forget(session: Session, *_: Any) -> None:
-    session.info.pop(_CHANGED, None)
-    session.info.pop(_TOUCHED, None)
-
-
-event.listen(Session, "after_flush", _note_flush)
-event.listen(Session, "before_commit", _check_touched)
-event.listen(Session, "after_rollback", _forget)

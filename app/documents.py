@@ -8,8 +8,13 @@ where the errors point:
   first, so an error about a duplicate name or a taken cell falls on the newcomer;
   only errors on the newcomers are reported, located relative to the request body
   (``start`` for one robot, ``robots[3].start`` for a bulk body);
-* a changed site is checked as a whole scenario; errors in its existing robots or
-  tasks are a conflict (409), located as in the site's export (``robots[2].start``).
+* a changed site is checked with all its robots and tasks; errors in those are a
+  conflict (409), located as in the site's export (``robots[2].start``).
+
+Obstacles are stored as a bitmap (:mod:`app.engine.obstacle_grid`) and checked
+against it (:class:`GridSite`), so a site with a million blocked cells is as quick
+to change, read and export as a small one. Writes to one site are serialised
+(:func:`lock_site`).
 
 Robots and tasks are stored as given (units as written), so an export gives the
 imported document back. :func:`site_scenario` is how the worker and the viewer read
@@ -18,15 +23,17 @@ a site: the validated :class:`~app.engine.profiles.Scenario`.
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-from pydantic import BaseModel, TypeAdapter, ValidationError
+import numpy as np
+from pydantic import BaseModel, PrivateAttr, TypeAdapter, ValidationError
 from sqlalchemy import delete
-from sqlalchemy.orm import object_session
 from sqlmodel import Session, select
 
-from app.db import mark_touched
+from app.engine import obstacle_grid
+from app.engine.mapf.formats import FormatError
 from app.engine.profiles import (
     AttributeSpec,
     RobotSpec,
@@ -42,7 +49,11 @@ from app.engine.profiles import (
 from app.models import Robot, Site, Task, utcnow
 
 SITE_FIELDS = tuple(SiteSpec.model_fields)
+SCALAR_FIELDS = tuple(name for name in SITE_FIELDS if name != "obstacles")
 UNLIMITED = 1 << 30
+DENSE_EXPORT = 8
+"""An export gives the obstacles as `map` text when more than one cell in this many is blocked
+(the text is then shorter than the list of cells), else as cells."""
 
 
 class Invalid(ValueError):
@@ -55,14 +66,14 @@ class Invalid(ValueError):
         super().__init__(self.detail)
 
 
-def _rebase(errors: Iterable[dict[str, Any]], strip: Sequence[str | int]) -> list[dict[str, str]]:
-    """Format ``errors`` (pydantic dicts with ``loc``) with the prefix ``strip`` removed."""
+def _rebase(errors: Iterable[dict[str, Any]], strip: Sequence[str | int], prefix: Sequence[str | int] = ()) -> list[dict[str, str]]:
+    """Format ``errors`` (pydantic dicts with ``loc``) with the prefix ``strip`` removed (and ``prefix`` put before)."""
     out = []
     for err in errors:
         loc = tuple(err["loc"])
         if loc[: len(strip)] == tuple(strip):
             loc = loc[len(strip):]
-        out.append({"field": field_path(loc), "message": clean_message(err["msg"])})
+        out.append({"field": field_path((*prefix, *loc)), "message": clean_message(err["msg"])})
     return out
 
 
@@ -71,13 +82,44 @@ def clean_message(message: str) -> str:
     return message.removeprefix("Value error, ")
 
 
-# --------------------------------------------------------------------------- rows -> specs
+def _details(details: list[Any]) -> list[dict[str, Any]]:
+    return ValidationError.from_exception_data("check", details).errors(include_url=False) if details else []
 
 
-def site_spec(site: Site) -> SiteSpec:
-    return SiteSpec.model_validate(
-        {k: getattr(site, k) for k in SITE_FIELDS}, context={"max_grid_side": UNLIMITED}
-    )
+# --------------------------------------------------------------------------- the grid
+
+
+class GridSite(SiteSpec):
+    """A stored site: the engine's SiteSpec whose obstacles are answered from its bitmap (never a list
+    of a million cells); :func:`~app.engine.profiles.check_robots` and ``check_tasks`` take it as it is."""
+
+    _grid: np.ndarray = PrivateAttr()
+
+    @classmethod
+    def of(cls, spec: SiteSpec, grid: np.ndarray) -> GridSite:
+        site = cls.model_construct(**{k: getattr(spec, k) for k in SCALAR_FIELDS}, obstacles=[])
+        site._grid = grid
+        return site
+
+    def is_blocked(self, cell: tuple[int, int]) -> bool:
+        return bool(self._grid[cell[1], cell[0]])
+
+
+def site_grid(site: Site) -> np.ndarray:
+    """The stored site's obstacles as a grid."""
+    if not site.obstacle_bitmap:
+        return obstacle_grid.empty(site.width, site.height)
+    return obstacle_grid.from_bytes(site.width, site.height, zlib.decompress(site.obstacle_bitmap))
+
+
+def _store_grid(site: Site, grid: np.ndarray) -> None:
+    site.obstacle_bitmap = zlib.compress(obstacle_grid.to_bytes(grid), 6)
+    site.obstacle_count = int(grid.sum())
+
+
+def site_spec(site: Site) -> GridSite:
+    spec = SiteSpec.model_validate({k: getattr(site, k) for k in SCALAR_FIELDS}, context={"max_grid_side": UNLIMITED})
+    return GridSite.of(spec, site_grid(site))
 
 
 _ATTRIBUTES = TypeAdapter(dict[str, AttributeSpec])
@@ -86,6 +128,52 @@ _ATTRIBUTES = TypeAdapter(dict[str, AttributeSpec])
 def vocabulary(site: Site) -> Vocabulary:
     """The defaults overlaid with the site's declared attributes."""
     return Vocabulary.from_declared(_ATTRIBUTES.validate_python(site.attributes or {}))
+
+
+def read_site(data: Mapping[str, Any], attributes: Mapping[str, Any] | None, *, max_grid_side: int,
+              prefix: Sequence[str | int] = ()) -> tuple[Scenario, np.ndarray]:
+    """A site body (``obstacles``, ``obstacle_bitmap`` or ``map``; the other fields of SiteSpec) with the
+    site's declared attributes, validated by the engine: the scenario of the bare site and its grid.
+
+    Cells are checked by SiteSpec itself; a bitmap has exactly the grid's size; map text is read
+    like the engine reads it. Errors name the body's fields (after ``prefix``)."""
+    data = {k: v for k, v in data.items() if v is not None}
+    text, bitmap, cells = data.pop("map", None), data.pop("obstacle_bitmap", None), data.get("obstacles") or []
+    given = [name for name, value in (("obstacles", cells), ("obstacle_bitmap", bitmap), ("map", text)) if value]
+    if len(given) > 1:
+        raise Invalid([{"field": field_path((*prefix, given[1])), "message": f"give one of obstacles, obstacle_bitmap and map, not {' and '.join(given)}"}])
+    grid = None
+    if text is not None:
+        try:
+            width, height, grid = obstacle_grid.from_map_text(text)
+        except FormatError as exc:
+            raise Invalid([{"field": field_path((*prefix, "map")), "message": str(exc)}]) from None
+        for key, value in (("width", width), ("height", height)):
+            if data.get(key, value) != value:
+                raise Invalid([{"field": field_path((*prefix, key)), "message": f"{key} {data[key]} disagrees with the map's {value}"}])
+        data.update(width=width, height=height)
+    for key in ("width", "height"):
+        if key not in data:
+            raise Invalid([{"field": field_path((*prefix, key)), "message": f"{key} is required (or give map)"}])
+    site = {**data, "obstacles": cells}
+    try:
+        scenario = load_scenario({"site": site, "attributes": attributes or {}}, max_grid_side=max_grid_side)
+    except ValidationError as exc:
+        errors = exc.errors(include_url=False)
+        raise Invalid(_rebase([e for e in errors if e["loc"][:1] == ("site",)], ("site",), prefix)
+                      + _rebase([e for e in errors if e["loc"][:1] != ("site",)], (), prefix[:-1])) from None
+    width, height = scenario.site.width, scenario.site.height
+    if bitmap is not None:
+        try:
+            grid = obstacle_grid.from_base64(width, height, bitmap)
+        except obstacle_grid.GridError as exc:
+            raise Invalid([{"field": field_path((*prefix, "obstacle_bitmap")), "message": str(exc)}]) from None
+    elif grid is None:
+        grid = obstacle_grid.from_cells(width, height, scenario.site.obstacles)
+    return scenario, grid
+
+
+# --------------------------------------------------------------------------- rows -> specs
 
 
 def robot_spec(row: Robot, *, trusted: bool = False) -> RobotSpec:
@@ -111,10 +199,25 @@ def tasks_of(session: Session, site_id: int, *, exclude: int | None = None) -> l
     return [t for t in session.exec(stmt) if t.id != exclude]
 
 
+def _site_document(site: Site, *, compact: bool) -> dict[str, Any]:
+    grid = site_grid(site)
+    fields: dict[str, Any] = {k: getattr(site, k) for k in SITE_FIELDS if k != "obstacles"}
+    if compact and site.obstacle_count * DENSE_EXPORT > site.width * site.height:
+        obstacles: dict[str, Any] = {"map": obstacle_grid.to_map_text(grid)}
+    else:
+        obstacles = {"obstacles": obstacle_grid.cells(grid)}
+    return {k: fields[k] for k in ("name", "width", "height")} | obstacles | {
+        k: fields[k] for k in SCALAR_FIELDS if k not in ("name", "width", "height")}
+
+
 def document(site: Site, robots: Sequence[Robot], tasks: Sequence[Task]) -> dict[str, Any]:
-    """The scenario document of a site, as stored (not yet validated)."""
+    """The scenario document of a site, as stored (obstacles as cells), for the engine's loader."""
+    return _document(site, robots, tasks, compact=False)
+
+
+def _document(site: Site, robots: Sequence[Robot], tasks: Sequence[Task], *, compact: bool) -> dict[str, Any]:
     return {
-        "site": {k: getattr(site, k) for k in SITE_FIELDS},
+        "site": _site_document(site, compact=compact),
         "attributes": site.attributes,
         "robots": [robot_spec(r, trusted=True).model_dump(mode="json") for r in robots],
         "tasks": [task_spec(t, trusted=True).model_dump(mode="json") for t in tasks],
@@ -128,32 +231,60 @@ def site_scenario(session: Session, site: Site) -> Scenario:
 
 
 def export_document(session: Session, site: Site) -> dict[str, Any]:
-    """``GET /v1/sites/{id}/export``: the normalised scenario document of the site."""
-    return site_scenario(session, site).document()
+    """``GET /v1/sites/{id}/export``: the site as a scenario document, the input of an import.
+
+    Every row was validated when it was written (writes to a site are serialised, so the
+    site's rules held when each committed), so the export is made from the rows as they
+    are, without validating a large site again; the obstacles of a dense site are `map` text.
+    """
+    return _document(site, robots_of(session, site.id), tasks_of(session, site.id), compact=True)  # type: ignore[arg-type]
+
+
+def site_public(site: Site, *, cells: bool) -> dict[str, Any]:
+    """The answer about one site: its fields with the obstacles as a bitmap, or as cells."""
+    out = {k: getattr(site, k) for k in ("id", "name", "width", "height", "obstacle_count", "cell_size_m", "step_s",
+                                         "description", "attributes", "owner_id", "revision", "created_at", "updated_at")}
+    grid = site_grid(site)
+    return out | ({"obstacles": obstacle_grid.cells(grid)} if cells else {"obstacle_bitmap": obstacle_grid.to_base64(grid)})
 
 
 # --------------------------------------------------------------------------- sites
 
 
-def _site_fields(scenario: Scenario) -> dict[str, Any]:
+def lock_site(session: Session, site_id: int) -> Site | None:
+    """Site ``site_id``, locked until the session's transaction ends: writes to one site are
+    serialised, so each checks the site's rules against what the previous one committed.
+
+    PostgreSQL: ``SELECT … FOR UPDATE`` of the site's row. SQLite: the database's write lock,
+    taken before anything is read (``BEGIN IMMEDIATE``; SQLite has one writer at a time anyway).
+    """
+    conn = session.connection()
+    if conn.dialect.name == "sqlite" and not conn.connection.dbapi_connection.in_transaction:  # type: ignore[union-attr]
+        conn.exec_driver_sql("BEGIN IMMEDIATE")
+    return session.get(Site, site_id, with_for_update=True, populate_existing=True)
+
+
+def _set_site(site: Site, scenario: Scenario, grid: np.ndarray) -> None:
     spec = scenario.site
-    return {
-        "name": spec.name, "width": spec.width, "height": spec.height,
-        "obstacles": [list(c) for c in spec.obstacles], "cell_size_m": spec.cell_size_m,
-        "step_s": spec.step_s, "description": spec.description,
-        "attributes": {k: v.model_dump(mode="json") for k, v in scenario.attributes.items()},
-    }
+    for key in SCALAR_FIELDS:
+        setattr(site, key, getattr(spec, key))
+    site.attributes = {k: v.model_dump(mode="json") for k, v in scenario.attributes.items()}
+    _store_grid(site, grid)
 
 
 def new_site(body: BaseModel, *, owner_id: int | None, max_grid_side: int) -> Site:
-    """A Site row from a ``SiteCreate`` body (obstacles or MovingAI ``map``, attributes)."""
+    """A Site row from a ``SiteCreate`` body (obstacles, a bitmap or MovingAI ``map``; attributes)."""
     data = body.model_dump(exclude_unset=True)
     attributes = data.pop("attributes", {}) or {}
-    try:
-        scenario = load_scenario({"site": data, "attributes": attributes}, max_grid_side=max_grid_side)
-    except ValidationError as exc:
-        raise Invalid(_rebase(exc.errors(include_url=False), ("site",))) from None
-    return Site(owner_id=owner_id, **_site_fields(scenario))
+    scenario, grid = read_site(data, attributes, max_grid_side=max_grid_side)
+    site = Site(owner_id=owner_id, name="", width=1, height=1)
+    _set_site(site, scenario, grid)
+    return site
+
+
+def _fit(site: GridSite, vocab: Vocabulary, robots: Sequence[RobotSpec], tasks: Sequence[TaskSpec]) -> list[dict[str, Any]]:
+    """The errors of robots and tasks on ``site`` (as :class:`~app.engine.profiles.Scenario` checks them)."""
+    return _details(check_robots(site, vocab, robots) + check_tasks(site, vocab, tasks))
 
 
 def update_site(session: Session, site: Site, body: BaseModel, *, max_grid_side: int) -> Site:
@@ -161,26 +292,24 @@ def update_site(session: Session, site: Site, body: BaseModel, *, max_grid_side:
     changes = {k: v for k, v in body.model_dump(exclude_unset=True).items() if v is not None}
     if not changes:
         return site
-    robots, tasks = robots_of(session, site.id), tasks_of(session, site.id)  # type: ignore[arg-type]
-    doc = document(site, robots, tasks)
     attributes = changes.pop("attributes", None)
-    if attributes is not None:
-        doc["attributes"] = attributes
-    doc["site"].update(changes)
-    try:
-        scenario = load_scenario(doc, max_grid_side=max_grid_side)
-    except ValidationError as exc:
-        errors = exc.errors(include_url=False)
-        own = [e for e in errors if e["loc"][:1] in (("site",), ("attributes",))]
-        if own:
-            raise Invalid(_rebase(own, ("site",))) from None
-        raise Invalid(
-            _rebase(errors, ()),
-            status=409,
-            detail="the change does not fit the site's robots and tasks (fields as in the site's export)",
-        ) from None
-    for key, value in _site_fields(scenario).items():
-        setattr(site, key, value)
+    data = {k: getattr(site, k) for k in SCALAR_FIELDS} | changes
+    regrid = {"obstacles", "obstacle_bitmap", "map"} & set(changes)
+    if not regrid:
+        if "width" in changes or "height" in changes:  # the obstacles must fit the new size
+            data["obstacles"] = obstacle_grid.cells(site_grid(site))
+        else:
+            data["obstacle_bitmap"] = obstacle_grid.to_base64(site_grid(site))
+    elif "map" in changes:  # the map gives the size, unless the change names it too
+        data = {k: v for k, v in data.items() if k not in ("width", "height") or k in changes}
+    scenario, grid = read_site(data, site.attributes if attributes is None else attributes, max_grid_side=max_grid_side)
+    robots, tasks = robots_of(session, site.id), tasks_of(session, site.id)  # type: ignore[arg-type]
+    errors = _fit(GridSite.of(scenario.site, grid), scenario.vocabulary,
+                  [robot_spec(r, trusted=True) for r in robots], [task_spec(t, trusted=True) for t in tasks])
+    if errors:
+        raise Invalid(_rebase(errors, ()), status=409,
+                      detail="the change does not fit the site's robots and tasks (fields as in the site's export)")
+    _set_site(site, scenario, grid)
     touch(site)
     session.add(site)
     return site
@@ -188,27 +317,30 @@ def update_site(session: Session, site: Site, body: BaseModel, *, max_grid_side:
 
 def import_scenario(session: Session, data: Mapping[str, Any], *, owner_id: int | None, max_grid_side: int) -> Site:
     """Create a site with its robots and tasks from a scenario document, in the session's transaction."""
-    try:
-        scenario = load_scenario(data, max_grid_side=max_grid_side)
-    except ValidationError as exc:
-        raise Invalid(_rebase(exc.errors(include_url=False), ())) from None
-    site = Site(owner_id=owner_id, **_site_fields(scenario))
+    scenario, grid = read_site(dict(data["site"]), data.get("attributes"), max_grid_side=max_grid_side, prefix=("site",))
+    robots = [RobotSpec.model_validate(r) for r in data.get("robots", [])]
+    tasks = [TaskSpec.model_validate(t) for t in data.get("tasks", [])]
+    errors = _fit(GridSite.of(scenario.site, grid), scenario.vocabulary, robots, tasks)
+    if errors:
+        raise Invalid(_rebase(errors, ()))
+    site = Site(owner_id=owner_id, name="", width=1, height=1)
+    _set_site(site, scenario, grid)
     session.add(site)
     session.flush()
-    session.add_all([robot_row(site, spec) for spec in scenario.robots])
-    session.add_all([task_row(site, spec) for spec in scenario.tasks])
+    session.add_all([robot_row(site, spec) for spec in robots])
+    session.add_all([task_row(site, spec) for spec in tasks])
     return site
 
 
 def touch(site: Site) -> None:
     """Record a change of the site, its robots or its tasks, in the same transaction.
 
-    The increment is done by the database (``revision = revision + 1``), so two
-    concurrent changes never end at the same revision.
+    Every write of a robot or a task goes through this module and calls it; list pages are
+    cached by the revision. The increment is done by the database (``revision = revision + 1``),
+    so two concurrent changes never end at the same revision.
     """
     site.revision = Site.revision + 1  # type: ignore[assignment, operator]
     site.updated_at = utcnow()
-    mark_touched(object_session(site), site.id)
 
 
 def delete_site(session: Session, site: Site) -> None:
@@ -232,10 +364,7 @@ def robot_row(site: Site, spec: RobotSpec) -> Robot:
 
 def _check_new_robots(session: Session, site: Site, new: Sequence[RobotSpec], *, exclude: int | None = None) -> list[dict[str, Any]]:
     existing = [robot_spec(r, trusted=True) for r in robots_of(session, site.id, exclude=exclude)]  # type: ignore[arg-type]
-    details = check_robots(site_spec(site), vocabulary(site), existing + list(new), offset=-len(existing))
-    if not details:
-        return []
-    errors = ValidationError.from_exception_data("check", details).errors(include_url=False)
+    errors = _details(check_robots(site_spec(site), vocabulary(site), existing + list(new), offset=-len(existing)))
     return [e for e in errors if e["loc"][1] >= 0]
 
 
@@ -272,6 +401,12 @@ def update_robot(session: Session, site: Site, robot: Robot, body: BaseModel) ->
     return robot
 
 
+def delete_robot(session: Session, site: Site, robot: Robot) -> None:
+    session.delete(robot)
+    touch(site)
+    session.add(site)
+
+
 # --------------------------------------------------------------------------- tasks
 
 
@@ -294,10 +429,7 @@ def _is_cycle(err: Mapping[str, Any]) -> bool:
 def _check_new_tasks(session: Session, site: Site, new: Sequence[TaskSpec], *, exclude: int | None = None) -> list[dict[str, Any]]:
     existing = [task_spec(t, trusted=True).model_copy(update={"requirements": {}})
                 for t in tasks_of(session, site.id, exclude=exclude)]  # type: ignore[arg-type]
-    details = check_tasks(site_spec(site), vocabulary(site), existing + list(new), offset=-len(existing))
-    if not details:
-        return []
-    errors = ValidationError.from_exception_data("check", details).errors(include_url=False)
+    errors = _details(check_tasks(site_spec(site), vocabulary(site), existing + list(new), offset=-len(existing)))
     return [e for e in errors if e["loc"][1] >= 0 or _is_cycle(e)]
 
 

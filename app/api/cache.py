@@ -1,15 +1,10 @@
-"""The per-process cache of robot and task list pages (see :class:`PageCache`)."""
+"""The per-process cache of list pages, keyed by the site's revision (see :class:`PageCache`)."""
 
 from __future__ import annotations
 
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
-
-from fastapi import Request, Response
-from pydantic import BaseModel
-from sqlmodel import Session
-from starlette.concurrency import run_in_threadpool
 
 
 class PageCache:
@@ -56,24 +51,3 @@ class PageCache:
                     self._bytes -= len(old)
         return body
 
-
-def cached_page(cache: PageCache, key: Hashable, make: Callable[[], BaseModel]) -> Response:
-    """The JSON answer of page ``key``, made by ``make`` on a miss."""
-    return Response(cache.get_or_make(key, lambda: make().model_dump_json().encode()), media_type="application/json")
-
-
-async def cached_page_async(request: Request, cache: PageCache, key: Hashable,
-                            make: Callable[[Session], BaseModel]) -> Response:
-    """Like :func:`cached_page` in an ``async`` route: a hit costs no trip to the thread pool;
-    a miss makes the page with a session of its own in one trip (holding a request slot)."""
-    body = cache.get(key)
-    if body is None:
-        from app.api.deps import _slots
-
-        def build() -> bytes:
-            with Session(request.app.state.engine) as session:
-                return cache.get_or_make(key, lambda: make(session).model_dump_json().encode())
-
-        async with _slots(request):
-            body = await run_in_threadpool(build)
-    return Response(body, media_type="application/json")

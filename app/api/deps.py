@@ -1,15 +1,17 @@
-"""Dependencies of the routes: the settings, a database session, the caller, the site.
+"""Dependencies of the routes: the settings, the caller, the site, a database session, a page.
 
-Dependencies that touch the database are plain functions (FastAPI runs them in its
-thread pool); the others are ``async`` so they cost no trip to a thread. The list
-pages of robots and tasks use :func:`app.api.fastread.get_site_head` instead of
-``SiteDep``: the same rules in one query, without the thread pool.
+Every route meets its caller the same way: :func:`get_head` runs the one head query
+(:mod:`app.api.auth`: the key by its hash, joined with the path's site) once per
+request; ``CurrentUser`` is the caller of a live key (else 401), ``SiteHeadDep`` the
+path's site *as the caller may see it* (a manager sees only the sites it created,
+so another manager's site answers 404 exactly like a missing one), ``SiteDep`` that
+site's row, and ``SiteWriteDep`` the row locked for the request's change
+(:func:`app.documents.lock_site`: writes to one site are serialised, so the site's
+rules hold under concurrent requests).
 
-``SessionDep`` is one session per request (routes commit what they change).
-``CurrentUser`` is the caller behind ``Authorization: Bearer <key>``: a
-:class:`Principal` with a role. ``SiteDep`` is the site of the path's ``site_id``
-*as the caller may see it*: a manager's view holds only the sites it created, so
-another manager's site answers 404 exactly like a missing one.
+``SessionDep`` is one session per request, committed only after the answer has been
+made (and only for methods that may change something): a request that fails in any
+way, a 500 included, changes nothing.
 """
 
 from __future__ import annotations
@@ -17,94 +19,105 @@ from __future__ import annotations
 import asyncio
 import weakref
 from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Protocol
 
 from fastapi import Depends, Path, Query, Request
-from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
-from sqlalchemy import Engine
 from sqlmodel import Session
+from starlette.concurrency import run_in_threadpool
 
+from app import documents
+from app.api.auth import ANONYMOUS, Head, Principal, SiteHead
 from app.api.cache import PageCache
 from app.api.errors import ProblemError, not_found
-from app.apikeys import authenticate
 from app.config import Settings
 from app.models import Robot, Site, Task
+
+__all__ = ["ANONYMOUS", "Principal", "SiteHead"]
 
 MAX_ID = 2_147_483_647  # 32-bit INTEGER primary keys (PostgreSQL)
 SiteId = Annotated[int, Path(ge=1, le=MAX_ID, description="Id of the site.")]
 RobotId = Annotated[int, Path(ge=1, le=MAX_ID, description="Id of the robot.")]
 TaskId = Annotated[int, Path(ge=1, le=MAX_ID, description="Id of the task.")]
 KeyId = Annotated[int, Path(ge=1, le=MAX_ID, description="Id of the API key.")]
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 
-bearer = HTTPBearer(auto_error=False, description="An API key from `hvbta keys create` or `POST /v1/keys`.")
+UNAUTHORIZED_HEADERS = {"WWW-Authenticate": "Bearer"}
 
 
 async def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-async def get_engine(request: Request) -> Engine:
-    return request.app.state.engine
+SettingsDep = Annotated[Settings, Depends(get_settings)]
 
 
-def _slots(request: Request) -> asyncio.Semaphore:
-    """This event loop's semaphore of ``HVBTA_DB_POOL_SIZE`` request slots."""
-    loop = asyncio.get_running_loop()
-    table: weakref.WeakKeyDictionary = request.app.state.db_slots
-    if loop not in table:
-        table[loop] = asyncio.Semaphore(request.app.state.settings.db_pool_size)
-    return table[loop]
+# --------------------------------------------------------------------------- sessions
 
 
-async def get_db(request: Request) -> AsyncIterator[Session]:
-    """A session for the request, once one of the process's request slots is free.
+@asynccontextmanager
+async def request_slot(request: Request) -> AsyncIterator[None]:
+    """One of the process's ``HVBTA_DB_POOL_SIZE`` request slots, held while a request uses the database.
 
     A request holds at most one pooled connection from its first query to its end,
     across several trips through the thread pool. Letting no more requests hold a
     session than there are connections means a thread never waits for a connection
     held by a request that is itself waiting for a thread (a deadlock under load).
-    The session is closed in the event loop, without another trip to a thread.
     """
-    async with _slots(request):
+    loop = asyncio.get_running_loop()
+    table: weakref.WeakKeyDictionary = request.app.state.db_slots
+    if loop not in table:
+        table[loop] = asyncio.Semaphore(request.app.state.settings.db_pool_size)
+    async with table[loop]:
+        yield
+
+
+async def get_db(request: Request) -> AsyncIterator[Session]:
+    """A session for the request; committed after the answer is made (a function-scoped
+    dependency ends after the response model's serialisation, before anything is sent),
+    only for methods that may write; anything raised rolls it back."""
+    async with request_slot(request):
         with Session(request.app.state.engine, expire_on_commit=False) as session:
             yield session
+            if request.method not in SAFE_METHODS and session.in_transaction():
+                await run_in_threadpool(session.commit)
 
 
-SettingsDep = Annotated[Settings, Depends(get_settings)]
-SessionDep = Annotated[Session, Depends(get_db)]
+SessionDep = Annotated[Session, Depends(get_db, scope="function")]
 
 
-@dataclass(frozen=True)
-class Principal:
-    """Who is calling: an API key (``key_id``) or, with ``HVBTA_AUTH=off``, nobody in particular."""
-
-    key_id: int | None
-    name: str
-    role: str
-
-    @property
-    def is_admin(self) -> bool:
-        return self.role == "admin"
+# --------------------------------------------------------------------------- the caller
 
 
-ANONYMOUS = Principal(key_id=None, name="anonymous (HVBTA_AUTH=off)", role="admin")
-UNAUTHORIZED_HEADERS = {"WWW-Authenticate": "Bearer"}
+def _path_site_id(request: Request) -> int | None:
+    raw = request.path_params.get("site_id")
+    if isinstance(raw, str) and raw.isdigit() and raw.isascii() and len(raw) <= 10 and 1 <= int(raw) <= MAX_ID:
+        return int(raw)
+    return None
 
 
-def get_current_user(
-    session: SessionDep,
-    settings: SettingsDep,
-    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
-) -> Principal:
-    if settings.auth == "off":
-        return ANONYMOUS
-    if credentials is None or credentials.scheme.lower() != "bearer" or not credentials.credentials:
-        raise ProblemError(401, "send an API key as 'Authorization: Bearer <key>'", headers=UNAUTHORIZED_HEADERS)
-    row = authenticate(session, credentials.credentials)
-    if row is None:
+async def get_head(request: Request) -> Head:
+    """The head query of this request (run once; every dependency below shares it). The bearer
+    scheme is declared in the OpenAPI document (:mod:`app.api.openapi`)."""
+    token = None
+    if request.app.state.settings.auth != "off":
+        scheme, _, token = (request.headers.get("authorization") or "").partition(" ")
+        token = token.strip()
+        if scheme.lower() != "bearer" or not token:
+            raise ProblemError(401, "send an API key as 'Authorization: Bearer <key>'", headers=UNAUTHORIZED_HEADERS)
+    head = await request.app.state.head_reader.read(token, _path_site_id(request))
+    if head.principal is None:
         raise ProblemError(401, "the API key is unknown or revoked", headers=UNAUTHORIZED_HEADERS)
-    return Principal(key_id=row.id, name=row.name, role=row.role)
+    return head
+
+
+HeadDep = Annotated[Head, Depends(get_head)]
+
+
+async def get_current_user(head: HeadDep) -> Principal:
+    assert head.principal is not None
+    return head.principal
 
 
 CurrentUser = Annotated[Principal, Depends(get_current_user)]
@@ -119,29 +132,54 @@ async def get_admin(user: CurrentUser) -> Principal:
 AdminUser = Annotated[Principal, Depends(get_admin)]
 
 
-def visible(site: Site | None, user: Principal) -> bool:
+class _Owned(Protocol):
+    owner_id: int | None
+
+
+def visible(site: _Owned | None, user: Principal) -> bool:
     """Tenancy rule: admins see every site, managers the sites they created."""
     return site is not None and (user.is_admin or site.owner_id == user.key_id)
 
 
-def get_site(site_id: SiteId, session: SessionDep, user: CurrentUser) -> Site:
-    site = session.get(Site, site_id)
-    if not visible(site, user):
+# --------------------------------------------------------------------------- the site
+
+
+async def get_site_head(site_id: SiteId, head: HeadDep) -> SiteHead:
+    assert head.principal is not None
+    if head.site is None or head.site.id != site_id or not visible(head.site, head.principal):
         raise not_found(f"site {site_id}")
-    return site  # type: ignore[return-value]
+    return head.site
+
+
+SiteHeadDep = Annotated[SiteHead, Depends(get_site_head)]
+
+
+def get_site(site: SiteHeadDep, session: SessionDep) -> Site:
+    row = session.get(Site, site.id)
+    if row is None:  # deleted since the head query
+        raise not_found(f"site {site.id}")
+    return row
+
+
+def get_site_for_update(site: SiteHeadDep, session: SessionDep) -> Site:
+    row = documents.lock_site(session, site.id)
+    if row is None:
+        raise not_found(f"site {site.id}")
+    return row
 
 
 SiteDep = Annotated[Site, Depends(get_site)]
+SiteWriteDep = Annotated[Site, Depends(get_site_for_update)]
 
 
-def get_robot(robot_id: RobotId, site: SiteDep, session: SessionDep) -> Robot:
+def get_robot(robot_id: RobotId, site: SiteHeadDep, session: SessionDep) -> Robot:
     robot = session.get(Robot, robot_id)
     if robot is None or robot.site_id != site.id:
         raise not_found(f"robot {robot_id} of site {site.id}")
     return robot
 
 
-def get_task(task_id: TaskId, site: SiteDep, session: SessionDep) -> Task:
+def get_task(task_id: TaskId, site: SiteHeadDep, session: SessionDep) -> Task:
     task = session.get(Task, task_id)
     if task is None or task.site_id != site.id:
         raise not_found(f"task {task_id} of site {site.id}")
@@ -152,6 +190,9 @@ RobotDep = Annotated[Robot, Depends(get_robot)]
 TaskDep = Annotated[Task, Depends(get_task)]
 
 
+# --------------------------------------------------------------------------- pages
+
+
 @dataclass(frozen=True)
 class Page:
     limit: int
@@ -159,10 +200,11 @@ class Page:
 
 
 async def get_page(
-    settings: SettingsDep,
+    request: Request,
     limit: Annotated[int, Query(ge=1, description="Items per page (at most HVBTA_PAGE_SIZE_MAX).")] = 50,
     offset: Annotated[int, Query(ge=0, le=MAX_ID, description="Items to skip.")] = 0,
 ) -> Page:
+    settings = request.app.state.settings
     if limit > settings.page_size_max:
         raise ProblemError(422, f"query.limit: at most {settings.page_size_max}",
                            errors=[{"field": "query.limit", "message": f"must be at most {settings.page_size_max}"}])

@@ -18,6 +18,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import IntegrityError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from app.api.routing import RefusedInput
 from app.documents import Invalid, clean_message
 from app.engine.profiles import field_path
 from app.models import Problem
@@ -31,7 +32,7 @@ TITLES = {
 }
 TYPES = {
     401: "urn:hvbta:problem:unauthorized", 403: "urn:hvbta:problem:forbidden", 404: "urn:hvbta:problem:not-found",
-    409: "urn:hvbta:problem:conflict", 413: "urn:hvbta:problem:body-too-large", 422: "urn:hvbta:problem:invalid",
+    405: "urn:hvbta:problem:method-not-allowed", 409: "urn:hvbta:problem:conflict", 413: "urn:hvbta:problem:body-too-large", 422: "urn:hvbta:problem:invalid",
     500: "urn:hvbta:problem:internal", 503: "urn:hvbta:problem:unavailable",
 }
 
@@ -106,6 +107,10 @@ def install(app: FastAPI) -> None:
         return problem_response(exc.status, exc.detail, errors=exc.errors, title=exc.title, type=exc.type,
                                 instance=request.url.path, headers=exc.headers)
 
+    @app.exception_handler(RefusedInput)
+    async def _refused(request: Request, exc: RefusedInput) -> JSONResponse:
+        return problem_response(422, exc.detail, errors=exc.errors, instance=request.url.path)
+
     @app.exception_handler(Invalid)
     async def _invalid(request: Request, exc: Invalid) -> JSONResponse:
         return problem_response(exc.status, exc.detail, errors=exc.errors, instance=request.url.path)
@@ -131,11 +136,6 @@ def install(app: FastAPI) -> None:
         log.info("integrity error on %s: %s", request.url.path, exc.orig)
         return problem_response(409, "the change conflicts with a concurrent one (a name already taken?); retry",
                                 instance=request.url.path)
-
-    @app.exception_handler(Exception)
-    async def _internal(request: Request, exc: Exception) -> JSONResponse:
-        log.exception("unhandled error on %s %s", request.method, request.url.path)
-        return problem_response(500, "an internal error occurred; it was logged", instance=request.url.path)
 
 
 def problem_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:

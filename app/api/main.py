@@ -3,12 +3,13 @@
 Everything under ``/v1`` (routers in :mod:`app.api.routes`), errors as
 problem+json, the body limit and idempotency middleware, operation ids
 ``f"{tag}-{name}"`` (``sites-create``, ``robots-list``…), and the dashboard's static
-files at ``/``. Later issues add their routers (plans) to :data:`ROUTERS`; the
-engine lives in ``app.state.engine``, the settings in ``app.state.settings``.
+files at ``/``. A new resource adds its router to :data:`ROUTERS`; the engine lives
+in ``app.state.engine``, the settings in ``app.state.settings``.
 """
 
 from __future__ import annotations
 
+import copy
 import gc
 import logging
 import weakref
@@ -18,24 +19,46 @@ from typing import Any
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.routing import APIRoute
+from fastapi.middleware.gzip import GZipMiddleware
+from fastapi.routing import APIRoute, APIRouter
 from fastapi.staticfiles import StaticFiles
 from sqlalchemy import Engine
+from starlette.routing import compile_path
 
-from app.api import errors
+from app.api import docs, errors
 from app.api import openapi as openapi_document
+from app.api.auth import HeadReader
 from app.api.cache import PageCache
-from app.api.fastread import FastPages, HeadReader, KeyCache
-from app.api.middleware import BodySizeLimit, Idempotency
+from app.api.methods import AllowedMethods, Dashboard
+from app.api.middleware import BodySizeLimit, CatchErrors, Idempotency
 from app.api.routes import dashboard, health, keys, plans, robots, sites, tasks, viewer
 from app.config import Settings, get_settings
 from app.db import engine_from_settings
 
 API_PREFIX = "/v1"
-ROUTERS = (health.router, sites.router, robots.router, tasks.router, plans.router, keys.router, dashboard.router, viewer.router)
+GZIP_MIN_BYTES = 4096
+"""Answers from this size on are gzip-compressed for clients that accept it (never an event stream)."""
+ROUTERS = (health.router, sites.router, robots.router, tasks.router, plans.router, keys.router, dashboard.router,
+           viewer.router)
 """Included under ``/v1`` in this order; a new resource adds its router here (before the
 static files, which are mounted last at ``/`` and would shadow a router added later)."""
 log = logging.getLogger("hvbta.api")
+
+
+def mount(app: FastAPI, router: APIRouter) -> None:
+    """Add ``router``'s routes under :data:`API_PREFIX` to the app's own route list.
+
+    ``include_router`` keeps the router as one lazily matched branch, which costs every
+    request a second walk through its routes; here each route is the app's own (a copy
+    with the prefixed path), as FastAPI's ``include_router`` did before its lazy branches.
+    """
+    for route in router.routes:
+        if isinstance(route, APIRoute):
+            route = copy.copy(route)
+            route.path = API_PREFIX + route.path
+            route.path_regex, route.path_format, route.param_convertors = compile_path(route.path)
+            route.unique_id = route.operation_id = operation_id(route)
+        app.router.routes.append(route)
 
 
 def operation_id(route: APIRoute) -> str:
@@ -59,28 +82,31 @@ def create_app(settings: Settings | None = None, *, engine: Engine | None = None
         version=health._version(),
         generate_unique_id_function=operation_id,
         openapi_url=f"{API_PREFIX}/openapi.json",
-        docs_url=f"{API_PREFIX}/docs",
+        docs_url=None,
         redoc_url=None,
+        swagger_ui_oauth2_redirect_url=None,
     )
     app.state.settings = settings
     app.state.engine = engine if engine is not None else engine_from_settings(settings)
     app.state.db_slots = weakref.WeakKeyDictionary()
     app.state.page_cache = PageCache(settings.page_cache_bytes)
-    app.state.key_cache = KeyCache()
     app.state.head_reader = HeadReader(app.state.engine)
     errors.install(app)
     for router in ROUTERS:
-        app.include_router(router, prefix=API_PREFIX)
+        mount(app, router)
+    docs.install(app, API_PREFIX)
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
-            app.openapi_schema = openapi_document.finish(FastAPI.openapi(app))
+            app.openapi_schema = openapi_document.finish(FastAPI.openapi(app), page_size_max=settings.page_size_max)
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]
-    app.add_middleware(FastPages)  # innermost: inside CORS, the body limit and idempotency
-    app.add_middleware(Idempotency)
+    app.add_middleware(CatchErrors)  # innermost: inside CORS, the body limit and idempotency
+    app.add_middleware(Idempotency)  # records answers before they are compressed
+    app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(AllowedMethods)
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"],
                            allow_headers=["*"], expose_headers=["Idempotent-Replayed"])
@@ -88,7 +114,7 @@ def create_app(settings: Settings | None = None, *, engine: Engine | None = None
         log.warning("!!! HVBTA_AUTH=off: every request is treated as an admin; API keys are NOT checked. "
                     "Use this for local demos only. !!!")
     if settings.static_dir.is_dir():
-        app.mount("/", StaticFiles(directory=settings.static_dir, html=True), name="static")
+        app.router.routes.append(Dashboard("/", app=StaticFiles(directory=settings.static_dir, html=True), name="static"))
     return app
 
 

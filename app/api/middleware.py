@@ -1,25 +1,36 @@
-"""ASGI middleware: the request body size limit and ``Idempotency-Key`` on POSTs.
+"""ASGI middleware: unhandled errors, the request body size limit and ``Idempotency-Key`` on POSTs.
 
-Both are plain ASGI (not ``BaseHTTPMiddleware``), so streamed responses such as
+All are plain ASGI (not ``BaseHTTPMiddleware``), so streamed responses such as
 Server-Sent Events pass through untouched.
+
+**Unhandled errors** (:class:`CatchErrors`) are answered as a 500 problem document and
+the connection stays usable (Starlette's own handler re-raises, and the server then
+drops a keep-alive connection without ``Connection: close``). An error after the
+answer has started can only end the connection.
 
 **Body limit.** A request whose ``Content-Length`` exceeds ``HVBTA_MAX_BODY_BYTES``,
 or whose streamed body grows past it, is answered 413 before a route sees it.
 
-**Idempotency.** A ``POST`` with ``Idempotency-Key: K`` is recorded per caller
-(the SHA-256 of its bearer key) and key. A retry with the same key and the same
-method, path, query and body gets the first answer again (status and body, with
-``Idempotent-Replayed: true``); the same key with another request is 422; while
-the first is still running a retry is 409 (a first attempt silent for
-:data:`ABANDONED_AFTER` is taken as dead and the retry runs). Answers of 5xx, 401 and 413 are not
-recorded (the request may be retried for real). Records are forgotten after
-``HVBTA_IDEMPOTENCY_TTL_HOURS``.
+**Idempotency.** A ``POST`` with ``Idempotency-Key: K`` is first authenticated like
+every request (:mod:`app.api.auth`): an unknown or revoked key goes on to the route,
+which refuses it (401), and nothing is replayed to it. The answer is then recorded
+per key (the SHA-256 of the bearer key, so a record answers only the key that made
+it) and ``K``. A retry with the same key and the same method, path, query and body
+gets the first answer again (status and body, with ``Idempotent-Replayed: true``);
+the same key with another request is 422; while the first is still running a retry
+is 409 (a first attempt silent for :data:`ABANDONED_AFTER` is taken as dead and the
+retry runs). Answers of 5xx, 401 and 413 are not recorded (the request may be
+retried for real). An answer marked ``Cache-Control: no-store`` holds a secret (a
+new API key): it is never stored; a retry gets 409 naming what the first request
+made. Records are forgotten after ``HVBTA_IDEMPOTENCY_TTL_HOURS``.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import logging
+import re
 from datetime import UTC, timedelta
 from typing import Any
 
@@ -29,8 +40,10 @@ from starlette.concurrency import run_in_threadpool
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.api.errors import PROBLEM_JSON, problem_body
+from app.api.openapi import IDEMPOTENCY_KEY_PATTERN
 from app.models import IdempotencyRecord, utcnow
 
+log = logging.getLogger("hvbta.api")
 MAX_KEY_LENGTH = 255
 IN_PROGRESS = 0
 ABANDONED_AFTER = timedelta(seconds=120)  # an in-progress record this old: its process died
@@ -42,6 +55,31 @@ async def send_problem(send: Send, status: int, detail: str, *, path: str, error
     await send({"type": "http.response.start", "status": status,
                 "headers": [(b"content-type", PROBLEM_JSON.encode()), (b"content-length", str(len(body)).encode())]})
     await send({"type": "http.response.body", "body": body})
+
+
+class CatchErrors:
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        started = False
+
+        async def watch(message: Message) -> None:
+            nonlocal started
+            if message["type"] == "http.response.start":
+                started = True
+            await send(message)
+
+        try:
+            await self.app(scope, receive, watch)
+        except Exception:
+            log.exception("unhandled error on %s %s", scope.get("method"), scope.get("path"))
+            if started:
+                raise
+            await send_problem(send, 500, "an internal error occurred; it was logged", path=scope["path"])
 
 
 class BodySizeLimit:
@@ -121,9 +159,13 @@ class Idempotency:
             await self.app(scope, receive, send)
             return
         path = scope["path"]
-        if not key.strip() or len(key) > MAX_KEY_LENGTH:
-            await send_problem(send, 422, f"header.idempotency-key: 1 to {MAX_KEY_LENGTH} characters", path=path,
-                               errors=[{"field": "header.idempotency-key", "message": f"must be 1 to {MAX_KEY_LENGTH} characters"}])
+        if not re.fullmatch(IDEMPOTENCY_KEY_PATTERN, key):
+            message = f"must be 1 to {MAX_KEY_LENGTH} visible ASCII characters (spaces only inside)"
+            await send_problem(send, 422, f"header.idempotency-key: {message}", path=path,
+                               errors=[{"field": "header.idempotency-key", "message": message}])
+            return
+        if not await _authenticated(scope):
+            await self.app(scope, receive, send)  # the route refuses it (401); nothing is replayed or recorded
             return
         chunks = []
         while True:
@@ -156,10 +198,10 @@ class Idempotency:
             return
 
         replay_receive = _replay({"type": "http.request", "body": body, "more_body": False}, receive)
-        status, content_type, location, out = 500, "application/json", None, []
+        status, content_type, location, secret, out = 500, "application/json", None, False, []
 
         async def capture_send(message: Message) -> None:
-            nonlocal status, content_type, location
+            nonlocal status, content_type, location, secret
             if message["type"] == "http.response.start":
                 status = message["status"]
                 for name, value in message.get("headers", []):
@@ -167,6 +209,8 @@ class Idempotency:
                         content_type = value.decode("latin-1")
                     elif name.lower() == b"location":
                         location = value.decode("latin-1")
+                    elif name.lower() == b"cache-control" and b"no-store" in value.lower():
+                        secret = True
             elif message["type"] == "http.response.body":
                 out.append(message.get("body", b""))
             await send(message)
@@ -175,7 +219,33 @@ class Idempotency:
             await self.app(scope, replay_receive, capture_send)
         finally:
             keep = status < 500 and status not in NOT_RECORDED
-            await run_in_threadpool(_finish, engine, who, key, status, content_type, location, b"".join(out), keep)
+            answer = b"".join(out)
+            if keep and secret:
+                status, content_type, location, answer = 409, PROBLEM_JSON, None, _withheld(answer, path)
+            await run_in_threadpool(_finish, engine, who, key, status, content_type, location, answer, keep)
+
+
+async def _authenticated(scope: Scope) -> bool:
+    """Whether the request's key is live (or keys are off): the same head query as every route's."""
+    app = scope["app"]
+    if app.state.settings.auth == "off":
+        return True
+    scheme, _, token = (_header(scope, b"authorization") or "").partition(" ")
+    if scheme.lower() != "bearer" or not token.strip():
+        return False
+    return (await app.state.head_reader.read(token.strip(), None)).principal is not None
+
+
+def _withheld(answer: bytes, path: str) -> bytes:
+    """What a retry gets instead of an answer that held a secret: a 409 naming what was made."""
+    try:
+        made = json.loads(answer).get("id")
+    except (ValueError, AttributeError):
+        made = None
+    what = f" (id {made})" if made is not None else ""
+    detail = (f"the first request with this Idempotency-Key succeeded{what}; its answer held a secret that is "
+              "shown only once and is not kept")
+    return json.dumps(problem_body(409, detail, instance=path)).encode()
 
 
 def _claim(engine: Any, who: str, key: str, digest: str, ttl: timedelta) -> IdempotencyRecord | None:

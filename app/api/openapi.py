@@ -3,7 +3,14 @@
 * error responses (4xx, 5xx) are declared as ``application/problem+json``;
 * a tuple of one type (a cell ``[x, y]``) is written ``items`` + ``minItems`` =
   ``maxItems`` instead of ``prefixItems``: the same set of documents, which
-  OpenAPI 3.0-era tools (openapi-python-client, schemathesis' validator) understand.
+  OpenAPI 3.0-era tools (openapi-python-client, schemathesis' validator) understand;
+* every ``limit`` query parameter declares its maximum (``HVBTA_PAGE_SIZE_MAX``);
+* every POST declares the ``Idempotency-Key`` header (:mod:`app.api.middleware`);
+* a Server-Sent Events answer is declared as ``text/event-stream`` with each event
+  described by ``itemSchema`` (OpenAPI 3.2), and no ``schema`` of the whole stream, which
+  older tools would read as JSON (generated SDKs hand over the stream's bytes);
+* every operation but ``health-get`` declares the bearer scheme (the routes read the
+  header themselves, :func:`app.api.deps.get_head`).
 """
 
 from __future__ import annotations
@@ -11,6 +18,19 @@ from __future__ import annotations
 from typing import Any
 
 from app.api.errors import PROBLEM_JSON
+
+IDEMPOTENCY_KEY_PATTERN = r"^[!-~]([ -~]{0,253}[!-~])?$"
+"""1 to 255 visible ASCII characters (spaces inside)."""
+IDEMPOTENCY_KEY = {
+    "name": "Idempotency-Key", "in": "header", "required": False,
+    "description": "Makes the POST safe to retry: the same key with the same request answers the first answer "
+                   "again (`Idempotent-Replayed: true`) for 24 h; with another request it is 422.",
+    "schema": {"type": "string", "minLength": 1, "maxLength": 255, "pattern": IDEMPOTENCY_KEY_PATTERN},
+}
+EVENT_STREAM = "text/event-stream"
+BEARER = {"HTTPBearer": {"type": "http", "scheme": "bearer",
+                         "description": "An API key from `hvbta keys create` or `POST /v1/keys`."}}
+PUBLIC = {"health-get"}
 
 
 def problem_media_types(schema: dict[str, Any]) -> dict[str, Any]:
@@ -42,5 +62,23 @@ def homogeneous_tuples(node: Any) -> Any:
     return node
 
 
-def finish(schema: dict[str, Any]) -> dict[str, Any]:
-    return homogeneous_tuples(problem_media_types(schema))
+def declared_parameters(schema: dict[str, Any], page_size_max: int) -> dict[str, Any]:
+    for path in schema.get("paths", {}).values():
+        for method, operation in path.items():
+            for parameter in operation.get("parameters", []):
+                if parameter["in"] == "query" and parameter["name"] == "limit":
+                    parameter["schema"]["maximum"] = page_size_max
+            if method == "post":
+                operation.setdefault("parameters", []).append(IDEMPOTENCY_KEY)
+            if operation.get("operationId") not in PUBLIC:
+                operation["security"] = [{"HTTPBearer": []}]
+            ok = operation.get("responses", {}).get("200", {})
+            if EVENT_STREAM in ok.get("content", {}):  # `itemSchema` describes each event (OpenAPI 3.2)
+                event = ok["content"][EVENT_STREAM].get("schema", {})
+                ok["content"] = {EVENT_STREAM: {"itemSchema": event}}
+    schema.setdefault("components", {}).setdefault("securitySchemes", {}).update(BEARER)
+    return schema
+
+
+def finish(schema: dict[str, Any], *, page_size_max: int) -> dict[str, Any]:
+    return declared_parameters(homogeneous_tuples(problem_media_types(schema)), page_size_max)

@@ -1,4 +1,4 @@
-"""Pages of a list: ``{data, total, limit, offset}`` in one query.
+"""Pages of a list: ``{data, total, limit, offset}`` in one query; robot and task pages cached.
 
 Rows are read as plain mappings (no ORM objects) and validated into the public
 model in one pydantic call; ``total`` comes from ``count(*) OVER ()`` in the same
@@ -14,19 +14,21 @@ from fastapi import Request, Response
 from pydantic import BaseModel
 from sqlalchemy import ColumnElement, func, select
 from sqlmodel import Session, SQLModel
+from starlette.concurrency import run_in_threadpool
 
-from app.api.cache import PageCache, cached_page_async
-from app.api.deps import Page
-from app.api.fastread import SiteHead, page_cache_key
+from app.api.auth import SiteHead
+from app.api.deps import Page, request_slot
 
 P = TypeVar("P", bound=BaseModel)
 
 
 def page_of(session: Session, model: type[SQLModel], where: Sequence[ColumnElement[bool]], page: Page,
-            page_model: type[P]) -> P:
+            page_model: type[P], columns: Sequence[str] | None = None) -> P:
+    """A page of ``model``'s rows matching ``where`` (only ``columns``, if given) as ``page_model``."""
     table = model.__table__  # type: ignore[attr-defined]
     total = func.count().over().label("_total")
-    stmt = select(table, total).where(*where).order_by(table.c.id).offset(page.offset).limit(page.limit)
+    selected = [table.c[name] for name in columns] if columns else [table]
+    stmt = select(*selected, total).where(*where).order_by(table.c.id).offset(page.offset).limit(page.limit)
     rows = session.connection().execute(stmt).mappings().all()
     if rows:
         count = rows[0]["_total"]
@@ -38,19 +40,28 @@ def page_of(session: Session, model: type[SQLModel], where: Sequence[ColumnEleme
     return page_model.model_validate({"data": data, "total": count, "limit": page.limit, "offset": page.offset})
 
 
-
-async def site_list_page(request: Request, cache: PageCache, kind: str, model: type[SQLModel], page_model: type[P],
+async def site_list_page(request: Request, kind: str, model: type[SQLModel], page_model: type[P],
                          site: SiteHead, page: Page, status: str | None, type_: str | None) -> Response:
-    """A page of the site's robots or tasks (``kind``), filtered by status and type, cached by the
-    site's revision (:func:`~app.api.fastread.page_cache_key`, which :class:`FastPages` reads too)."""
+    """A page of the site's robots or tasks (``kind``), filtered by status and type.
 
-    def make(session: Session) -> P:
-        where = [model.site_id == site.id]  # type: ignore[attr-defined]
-        if status is not None:
-            where.append(model.status == status)  # type: ignore[attr-defined]
-        if type_ is not None:
-            where.append(model.type == type_)  # type: ignore[attr-defined]
-        return page_of(session, model, where, page, page_model)
+    Cached per process under the site's revision (:class:`app.api.cache.PageCache`): a
+    hit costs no trip to the thread pool; a miss reads the page in one trip, holding a
+    request slot.
+    """
+    key = (kind, site.id, str(site.created), site.revision, status, type_, page.limit, page.offset)
+    cache = request.app.state.page_cache
+    body = cache.get(key)
+    if body is None:
 
-    key = page_cache_key(kind, site, status, type_, page.limit, page.offset)
-    return await cached_page_async(request, cache, key, make)
+        def make() -> bytes:
+            where = [model.site_id == site.id]  # type: ignore[attr-defined]
+            if status is not None:
+                where.append(model.status == status)  # type: ignore[attr-defined]
+            if type_ is not None:
+                where.append(model.type == type_)  # type: ignore[attr-defined]
+            with Session(request.app.state.engine) as session:
+                return page_of(session, model, where, page, page_model).model_dump_json().encode()
+
+        async with request_slot(request):
+            body = await run_in_threadpool(cache.get_or_make, key, make)
+    return Response(body, media_type="application/json")

@@ -11,7 +11,10 @@ HTTP:
 * ``GET /v1/health`` the same way: the ceiling of the framework on this machine
   (no key lookup, one ``SELECT 1``), to read the other figures against;
 * ``POST /v1/sites/{id}/tasks/bulk`` with 1,000 tasks, ``--bulk-repeats`` times,
-  each into a new site, one at a time.
+  each into a new site, one at a time;
+* a 2048 × 2048 site with 1,048,576 obstacles (every other cell of every other row,
+  given as MovingAI map text): its create, ``GET``, export and a ``GET /v1/sites``
+  page of 20 such sites, each timed once (``--big-site``, on by default).
 
 The load generator is a minimal HTTP/1.1 client on asyncio streams (so the client
 costs the 2 cores as little as possible). Latency is from writing the request to
@@ -35,6 +38,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -42,6 +46,7 @@ from app.config import PROJECT_ROOT
 
 TARGET_GET_P99_MS = 50.0
 TARGET_BULK_S = 1.0
+TARGET_BIG_S = 2.0
 DEFAULT_POSTGRES = os.environ.get("HVBTA_TEST_POSTGRES_URL", "postgresql://postgres@127.0.0.1:5432/postgres")
 
 
@@ -212,8 +217,48 @@ def tasks_document(n: int, width: int, prefix: str) -> list[dict]:
              "depends_on": [f"{prefix}{i - 1}"] if i % 10 else []} for i in range(n)]
 
 
+BIG_SIDE = 2048
+BIG_SITES_LISTED = 20
+
+
+def big_map() -> str:
+    """MovingAI map text of a 2048 × 2048 site with 1,048,576 obstacles (x and y both even)."""
+    blocked = "".join("@" if x % 2 == 0 else "." for x in range(BIG_SIDE))
+    rows = [blocked if y % 2 == 0 else "." * BIG_SIDE for y in range(BIG_SIDE)]
+    return f"type octile\nheight {BIG_SIDE}\nwidth {BIG_SIDE}\nmap\n" + "\n".join(rows) + "\n"
+
+
+def bench_big_site(backend: str, http: Any, say: Callable[[str], None], sites: int = BIG_SITES_LISTED) -> list[Row]:
+    """Create, read, export and list 2048 × 2048 sites with a million obstacles, one request at a time."""
+    text = big_map()
+    timings: dict[str, list[float]] = {"create": [], "get": [], "export": [], "list": []}
+
+    def timed(name: str, call: Callable[[], Any]) -> Any:
+        t0 = time.perf_counter()
+        answer = call()
+        timings[name].append(time.perf_counter() - t0)
+        if answer.status_code >= 300:
+            raise click.ClickException(f"{name} of a big site answered {answer.status_code}: {answer.text[:300]}")
+        return answer
+
+    for k in range(sites):
+        say(f"{backend}: 2048×2048 site with 1,048,576 obstacles, {k + 1}/{sites}")
+        site = timed("create", lambda k=k: http.post("/v1/sites", json={"name": f"big {k}", "map": text})).json()
+        if k == 0:
+            url = f"/v1/sites/{site['id']}"
+            timed("get", lambda url=url: http.get(url))
+            timed("export", lambda url=url: http.get(f"{url}/export"))
+    page = timed("list", lambda: http.get("/v1/sites", params={"limit": 1000}))
+    if len(page.json()["data"]) < sites:
+        raise click.ClickException("the list of sites is missing big sites")
+    labels = {"create": "POST /v1/sites (2048², 1 M obstacles, map text)", "get": "GET /v1/sites/{id} (2048², 1 M obstacles)",
+              "export": "GET /v1/sites/{id}/export (2048², 1 M obstacles)", "list": f"GET /v1/sites ({sites} such sites)"}
+    return [summarize(backend, labels[name], values, sum(values), 1, f"< {TARGET_BIG_S:g} s",
+                      lambda p50, p99: p99 < TARGET_BIG_S * 1000) for name, values in timings.items()]
+
+
 def bench_backend(backend: str, database_url: str, *, requests: int, concurrency: int, bulk_repeats: int,
-                  workers: int, say: Callable[[str], None]) -> list[Row]:
+                  workers: int, say: Callable[[str], None], big_site: bool = True) -> list[Row]:
     import httpx
 
     with tempfile.TemporaryDirectory(prefix="hvbta-bench-") as tmp:
@@ -257,6 +302,9 @@ def bench_backend(backend: str, database_url: str, *, requests: int, concurrency
                 rows.append(summarize(backend, "POST /v1/sites/{id}/tasks/bulk (1,000 tasks)", bulk,
                                       sum(bulk), 1, f"< {TARGET_BULK_S:g} s", lambda p50, p99: p99 < TARGET_BULK_S * 1000))
                 del start
+                if big_site:
+                    http.timeout = httpx.Timeout(300)
+                    rows += bench_big_site(backend, http, say)
             return rows
         except Exception as exc:
             raise click.ClickException(f"{backend}: {type(exc).__name__}: {exc}\nserver log:\n{server.log_tail()}") from exc
@@ -332,8 +380,11 @@ def ratios(rows: list[Row]) -> list[str]:
 @click.option("--concurrency", type=click.IntRange(1, 1000), default=100, show_default=True)
 @click.option("--bulk-repeats", type=click.IntRange(1, 1000), default=10, show_default=True)
 @click.option("--workers", type=click.IntRange(1, 64), default=1, show_default=True, help="API processes.")
+@click.option("--big-site/--no-big-site", default=True, show_default=True,
+              help="Also time 2048×2048 sites with 1,048,576 obstacles (create, get, export, list).")
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
-def command(backend: str, postgres_url: str, n_requests: int, concurrency: int, bulk_repeats: int, workers: int, fmt: str) -> None:
+def command(backend: str, postgres_url: str, n_requests: int, concurrency: int, bulk_repeats: int, workers: int,
+            big_site: bool, fmt: str) -> None:
     """Requests/s and p50/p99 latency of the API on SQLite and PostgreSQL (a table)."""
     progress = fmt == "text" and sys.stderr.isatty()
 
@@ -349,7 +400,7 @@ def command(backend: str, postgres_url: str, n_requests: int, concurrency: int, 
         if name == "sqlite":
             with tempfile.TemporaryDirectory(prefix="hvbta-bench-db-") as tmp:
                 rows += bench_backend("sqlite", f"sqlite:///{tmp}/bench.db", requests=n_requests, concurrency=concurrency,
-                                      bulk_repeats=bulk_repeats, workers=workers, say=say)
+                                      bulk_repeats=bulk_repeats, workers=workers, say=say, big_site=big_site)
             continue
         try:
             url, drop = postgres_database(postgres_url)
@@ -358,7 +409,7 @@ def command(backend: str, postgres_url: str, n_requests: int, concurrency: int, 
             continue
         try:
             rows += bench_backend("postgres", url, requests=n_requests, concurrency=concurrency,
-                                  bulk_repeats=bulk_repeats, workers=workers, say=say)
+                                  bulk_repeats=bulk_repeats, workers=workers, say=say, big_site=big_site)
         finally:
             drop()
     if fmt == "json":

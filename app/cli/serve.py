@@ -20,7 +20,7 @@ from app.config import Settings
 DEFAULT_API_WORKERS = 2
 """API processes of ``hvbta serve``: with two, ``hvbta bench api`` answered ×1.4–3 the requests a
 second of one on the 2-core test machine (docs/api.md, Benchmark); each has its own caches, which
-stay correct across processes (app.api.fastread)."""
+stay correct across processes (docs/api.md, the read path)."""
 
 
 def children(settings: Settings, *, host: str, port: int, workers: int, plan_workers: int,

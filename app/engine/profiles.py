@@ -250,6 +250,9 @@ class SiteSpec(BaseModel):
         return None
 
 
+RobotStatus = Literal["available", "offline"]
+
+
 class RobotSpec(BaseModel):
     """A robot with its Capability Profile."""
 
@@ -258,7 +261,7 @@ class RobotSpec(BaseModel):
     name: Name
     type: str = Field("", max_length=200)
     start: Cell
-    status: Literal["available", "offline"] = "available"
+    status: RobotStatus = "available"
     capabilities: dict[str, Any] = Field(default_factory=dict, description=_CAPABILITIES_DOC)
     description: str = Field("", max_length=20000)
 
@@ -481,7 +484,9 @@ def read_scenario_file(path: str | os.PathLike[str], *, max_grid_side: int = DEF
         data = json.loads(text)
     if not isinstance(data, Mapping):
         raise ValueError(f"{path}: a scenario is a mapping with site, robots and tasks")
-    return load_scenario(data, max_grid_side=max_grid_side)
+    from .json_policy import check
+
+    return load_scenario(check(data), max_grid_side=max_grid_side)
 
 
 def format_errors(exc: ValidationError) -> list[dict[str, str]]:

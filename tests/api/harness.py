@@ -44,9 +44,9 @@ class Api:
         return {"Authorization": f"Bearer {key}"}
 
     def site(self, headers: dict[str, str], **fields: Any) -> dict[str, Any]:
-        """Create a 10×10 site (override any field) and return it."""
+        """Create a 10×10 site (override any field) and return it (with its obstacles as cells)."""
         body = {"name": "yard", "width": 10, "height": 10, "obstacles": [[5, 5]]} | fields
-        response = self.client.post("/v1/sites", json=body, headers=headers)
+        response = self.client.post("/v1/sites", json=body, headers=headers, params={"obstacles": "cells"})
         assert response.status_code == 201, response.text
         return response.json()
 

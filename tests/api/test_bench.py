@@ -19,7 +19,7 @@ def test_percentile_is_nearest_rank():
 @pytest.mark.slow
 def test_bench_api_smoke_on_sqlite():
     result = CliRunner().invoke(command, ["--backend", "sqlite", "--requests", "100", "--concurrency", "5",
-                                          "--bulk-repeats", "1", "--format", "json"])
+                                          "--bulk-repeats", "1", "--no-big-site", "--format", "json"])
     assert result.exit_code == 0, result.output
     report = json.loads(result.stdout)
     operations = [r["operation"] for r in report["rows"]]

@@ -163,3 +163,70 @@ def test_health_is_503_when_the_database_is_unreachable(tmp_path):
         body = problem(client.get("/v1/health"), 503)
     engine.dispose()
     assert "unreachable" in body["detail"]
+
+
+@pytest.mark.parametrize("path", ["/v1/keys", "/v1/sites"])
+def test_a_revoked_key_gets_no_replay(api: Api, path: str):
+    role = "admin" if path == "/v1/keys" else "manager"
+    caller = api.key(role, "soon revoked")
+    body = {"name": "minted", "role": "admin"} if path == "/v1/keys" else {"name": "north", "width": 4, "height": 4}
+    headers = caller | {"Idempotency-Key": "k1"}
+    assert api.client.post(path, json=body, headers=headers).status_code == 201
+    me = api.client.get("/v1/keys/me", headers=caller).json()["key_id"]
+    assert api.client.delete(f"/v1/keys/{me}", headers=api.admin).status_code == 204
+    again = api.client.post(path, json=body, headers=headers)
+    problem(again, 401)
+    assert "idempotent-replayed" not in again.headers and "key" not in again.json()
+
+
+def test_a_new_key_is_never_stored_nor_replayed(api: Api):
+    from sqlmodel import Session, select
+
+    from app.models import IdempotencyRecord
+
+    headers = api.admin | {"Idempotency-Key": "mint-1"}
+    first = api.client.post("/v1/keys", json={"name": "minted once", "role": "admin"}, headers=headers)
+    assert first.status_code == 201 and first.headers["cache-control"] == "no-store"
+    secret = first.json()["key"]
+    with Session(api.engine) as session:
+        bodies = [r.body for r in session.exec(select(IdempotencyRecord))]
+    assert bodies and not any(secret.encode() in body or secret[6:].encode() in body for body in bodies)
+    again = problem(api.client.post("/v1/keys", json={"name": "minted once", "role": "admin"}, headers=headers), 409)
+    assert f"(id {first.json()['id']})" in again["detail"] and secret not in str(again)
+    keys = api.client.get("/v1/keys", params={"limit": 1000}, headers=api.admin).json()["data"]
+    assert [k["name"] for k in keys].count("minted once") == 1
+
+
+def test_the_connection_stays_usable_after_a_500(api_sqlite: Api):
+    import socket
+
+    from tests.api.harness import serve_in_thread
+
+    def boom() -> None:
+        raise RuntimeError("kaput")
+
+    api_sqlite.app.add_api_route("/v1/boom", boom, tags=["test"])
+    api_sqlite.app.router.routes.insert(0, api_sqlite.app.router.routes.pop())
+    with serve_in_thread(api_sqlite.app) as base:
+        host, port = base.removeprefix("http://").split(":")
+        with socket.create_connection((host, int(port)), timeout=10) as sock:
+            reader = sock.makefile("rb")
+
+            def ask(path: str) -> tuple[int, dict[str, str], bytes]:
+                sock.sendall(f"GET {path} HTTP/1.1\r\nHost: {host}\r\n\r\n".encode())
+                status = int(reader.readline().split()[1])
+                headers = {}
+                while (line := reader.readline()) not in (b"\r\n", b""):
+                    name, _, value = line.decode().partition(":")
+                    headers[name.strip().lower()] = value.strip()
+                return status, headers, reader.read(int(headers.get("content-length", 0)))
+
+            status, headers, body = ask("/v1/boom")
+            assert status == 500 and b"internal" in body and headers.get("connection") != "close"
+            status, _, body = ask("/v1/health")  # the same connection
+            assert status == 200 and b'"ok"' in body
+        import httpx
+
+        with httpx.Client(base_url=base) as client:
+            assert client.get("/v1/boom").status_code == 500
+            assert client.get("/v1/health").status_code == 200

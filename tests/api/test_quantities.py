@@ -87,7 +87,7 @@ def test_the_openapi_document_states_the_ranges(api: Api):
     schemas = api.client.get("/v1/openapi.json").json()["components"]["schemas"]
     number = schemas["NumberAttribute"]["properties"]
     assert {"min", "max"} <= set(number) and {"type": "number"} in number["min"]["anyOf"]
-    for model, prop in (("RobotSpec", "capabilities"), ("TaskSpec", "requirements")):
+    for model, prop in (("RobotCreate", "capabilities"), ("TaskCreate", "requirements")):
         description = schemas[model]["properties"][prop]["description"]
         assert "payload_kg (number, in kg, ≥ 0)" in description and "speed_m_s (number, in m/s, ≥ 0)" in description
     info = schemas["AttributeInfo"]["properties"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import base64
+
 import pytest
 
 from app.engine.profiles import load_scenario
@@ -27,14 +29,19 @@ def test_create_get_list_update_delete(api: Api):
     site = api.site(me, name="north yard")
     assert (site["width"], site["height"], site["obstacles"], site["cell_size_m"]) == (10, 10, [[5, 5]], 1.0)
     assert site["created_at"].endswith(("Z", "+00:00"))
-    got = api.client.get(f"/v1/sites/{site['id']}", headers=me).json()
+    got = api.client.get(f"/v1/sites/{site['id']}", headers=me, params={"obstacles": "cells"}).json()
     assert got == site
+    compact = api.client.get(f"/v1/sites/{site['id']}", headers=me).json()  # cell (5, 5): i = 55, byte 6, bit 0
+    assert compact["obstacle_count"] == 1 and compact["obstacles"] is None
+    assert compact["obstacle_bitmap"] == base64.b64encode(bytes([0] * 6 + [1] + [0] * 6)).decode()
     api.site(me, name="south yard")
     page = api.client.get("/v1/sites", params={"limit": 1, "offset": 1}, headers=me).json()
     assert page["total"] == 2 and [s["name"] for s in page["data"]] == ["south yard"]
     named = api.client.get("/v1/sites", params={"name": "north yard"}, headers=me).json()
     assert named["total"] == 1 and named["data"][0]["id"] == site["id"]
-    changed = api.client.patch(f"/v1/sites/{site['id']}", json={"name": "N", "obstacles": [[1, 1]]}, headers=me)
+    assert "obstacles" not in page["data"][0] and page["data"][0]["obstacle_count"] == 1
+    changed = api.client.patch(f"/v1/sites/{site['id']}", json={"name": "N", "obstacles": [[1, 1]]}, headers=me,
+                               params={"obstacles": "cells"})
     assert changed.status_code == 200, changed.text
     assert changed.json()["name"] == "N" and changed.json()["obstacles"] == [[1, 1]]
     assert changed.json()["revision"] == site["revision"] + 1
@@ -55,9 +62,14 @@ def test_create_from_movingai_map(api: Api):
         ({"obstacles": [[10, 0]]}, "obstacles[0]", "outside the 10×10 grid"),
         ({"width": 0}, "width", "greater than or equal to 1"),
         ({"width": 3000}, "width", "limit 2048"),
-        ({"width": None, "height": None, "obstacles": [], "map": "type octile\nheight 2\nwidth 3\nmap\n...\n"}, "", "row 1"),
-        ({"map": "type octile\nheight 10\nwidth 10\nmap\n" + "..........\n" * 10}, "", "not both"),
-        ({"map": "type octile\nheight 1\nwidth 1\nmap\n.\n", "obstacles": []}, "", "width 10 disagrees with the map's 1"),
+        ({"width": None, "height": None, "obstacles": [], "map": "type octile\nheight 2\nwidth 3\nmap\n...\n"}, "map", "row 1"),
+        ({"map": "type octile\nheight 10\nwidth 10\nmap\n" + "..........\n" * 10}, "map", "not obstacles and map"),
+        ({"map": "type octile\nheight 1\nwidth 1\nmap\n.\n", "obstacles": []}, "width", "width 10 disagrees with the map's 1"),
+        ({"obstacles": [], "obstacle_bitmap": "AAAA"}, "obstacle_bitmap", "has 13 bytes, not 3"),
+        ({"obstacles": [], "obstacle_bitmap": "not base64!"}, "obstacle_bitmap", "not base64"),
+        ({"width": None, "height": None, "obstacles": []}, "width", "width is required (or give map)"),
+        ({"width": True}, "width", "valid integer"),
+        ({"obstacles": [[True, 1]]}, "obstacles[0][0]", "valid integer"),
         ({"attributes": {"colour": {"kind": "rainbow"}}}, "attributes.colour", "rainbow"),
         ({"cell_size_m": -1}, "cell_size_m", "greater than 0"),
         ({"colour": "red"}, "colour", "Extra inputs"),

@@ -70,7 +70,7 @@ def test_movingai_map_upload(ui: Ui, server: Server, tmp_path):
     upload(page, path)
     page.get_by_role("heading", name="room", level=1).wait_for()
     site_id = re.search(r"#/sites/(\d+)", page.url).group(1)
-    site = server.get(f"/v1/sites/{site_id}", key)
+    site = server.get(f"/v1/sites/{site_id}?obstacles=cells", key)
     assert (site["width"], site["height"], sorted(site["obstacles"])) == (4, 3, [[1, 1], [2, 1]])
     assert page.locator("svg.site-map path.obstacles").get_attribute("d") == "M1 1h1v1h-1zM2 1h1v1h-1z"
     assert "4 × 3 cells" in page.locator(".meta").inner_text()

@@ -173,10 +173,10 @@ def test_every_form_shows_the_api_messages_where_they_belong(ui: Ui, server: Ser
     click_cell(page, 0, 0)
     errors = page.locator(".map-errors")
     errors.get_by_text("robots[0].start: robot 'A': start cell [0, 0] is an obstacle").wait_for()
-    assert server.get(base, key)["obstacles"] == []
+    assert server.get(base + "?obstacles=cells", key)["obstacles"] == []
     click_cell(page, 2, 2)  # a free cell toggles
     page.locator(".meta", has_text="· 1 obstacles ·").wait_for()
-    assert server.get(base, key)["obstacles"] == [[2, 2]]
+    assert server.get(base + "?obstacles=cells", key)["obstacles"] == [[2, 2]]
 
     # The plan form: w below 1.
     ui.expect(422, f"{base}/plans")

@@ -17,13 +17,14 @@ from sqlalchemy import func, select
 
 from app.api.deps import CurrentUser, PageDep, SessionDep
 from app.api.errors import problem_responses
+from app.api.routing import PolicyRoute
 from app.engine.assignment import DECISIONS
 from app.engine.pipeline import PlanOptions
 from app.engine.profiles import RobotSpec, TaskStatus
 from app.engine.schedule import PLANNERS
 from app.models import ApiKey, Plan, PlanStatus, Robot, Site, Task, UTCDatetime
 
-router = APIRouter(prefix="/dashboard", tags=["dashboard"], responses=problem_responses(401, 422))
+router = APIRouter(route_class=PolicyRoute, prefix="/dashboard", tags=["dashboard"], responses=problem_responses(401, 422))
 
 
 class Choice(BaseModel):
@@ -102,7 +103,7 @@ def sites(session: SessionDep, user: CurrentUser, page: PageDep) -> Any:
     where = [] if user.is_admin else [Site.owner_id == user.key_id]
     conn = session.connection()
     total = conn.execute(select(func.count()).select_from(Site).where(*where)).scalar_one()
-    rows = conn.execute(select(Site.id, Site.name, Site.width, Site.height, Site.obstacles, Site.revision,
+    rows = conn.execute(select(Site.id, Site.name, Site.width, Site.height, Site.obstacle_count, Site.revision,
                                Site.updated_at, Site.owner_id).where(*where).order_by(Site.id)
                         .offset(page.offset).limit(page.limit)).all()
     ids = [int(r.id) for r in rows]
@@ -114,7 +115,7 @@ def sites(session: SessionDep, user: CurrentUser, page: PageDep) -> Any:
     owner_ids = {r.owner_id for r in rows if r.owner_id is not None}
     owners = {int(i): n for i, n in conn.execute(select(ApiKey.id, ApiKey.name).where(ApiKey.id.in_(owner_ids)))} \
         if owner_ids else {}
-    data = [SiteSummary(id=r.id, name=r.name, width=r.width, height=r.height, obstacles=len(r.obstacles or []),
+    data = [SiteSummary(id=r.id, name=r.name, width=r.width, height=r.height, obstacles=r.obstacle_count,
                         robots=robots.get(r.id, 0), tasks=tasks.get(r.id, 0), revision=r.revision,
                         updated_at=r.updated_at, owner=owners.get(r.owner_id), last_plan=plans.get(r.id))
             for r in rows]

@@ -10,9 +10,10 @@ from sqlalchemy import text
 
 from app.api.deps import SessionDep, SettingsDep
 from app.api.errors import ProblemError, problem_responses
+from app.api.routing import PolicyRoute
 from app.models import Health
 
-router = APIRouter(tags=["health"])
+router = APIRouter(route_class=PolicyRoute, tags=["health"])
 
 
 def _version() -> str:

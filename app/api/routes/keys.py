@@ -9,16 +9,29 @@ from fastapi import APIRouter, Response
 from app.api.deps import AdminUser, CurrentUser, KeyId, PageDep, SessionDep, SettingsDep
 from app.api.errors import not_found, problem_responses
 from app.api.pages import page_of
+from app.api.routing import PolicyRoute
 from app.apikeys import create_key, revoke_key
-from app.models import ApiKey, ApiKeyCreate, ApiKeyCreated, ApiKeyPublic, ApiKeysPage, Caller
+from app.models import (
+    ApiKey,
+    ApiKeyCreate,
+    ApiKeyCreated,
+    ApiKeyPublic,
+    ApiKeysPage,
+    Caller,
+)
 
-router = APIRouter(prefix="/keys", tags=["keys"], responses=problem_responses(401, 403, 422))
+router = APIRouter(route_class=PolicyRoute, prefix="/keys", tags=["keys"], responses=problem_responses(401, 403, 422))
+SECRET = "no-store"
+"""``Cache-Control`` of an answer that holds a secret: nobody keeps it (nor the idempotency records,
+:class:`app.api.middleware.Idempotency`)."""
 
 
 @router.post("", name="create", status_code=201, response_model=ApiKeyCreated)
-def create(body: ApiKeyCreate, session: SessionDep, _: AdminUser) -> Any:
-    """Create a key; the response holds the key itself, this once."""
-    row, key = create_key(session, body.name, body.role)
+def create(body: ApiKeyCreate, session: SessionDep, _: AdminUser, response: Response) -> Any:
+    """Create a key; the response holds the key itself, this once (a retry with the same
+    `Idempotency-Key` answers 409 naming the key made, never the key)."""
+    row, key = create_key(session, body.name, body.role, commit=False)
+    response.headers["Cache-Control"] = SECRET
     return ApiKeyCreated(**ApiKeyPublic.model_validate(row).model_dump(exclude={"revoked"}), key=key)
 
 

@@ -16,7 +16,6 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Path, Query, Request, Response
 from fastapi.responses import HTMLResponse, JSONResponse, StreamingResponse
-from fastapi.security import HTTPAuthorizationCredentials
 from sqlalchemy import Engine, func, select
 from sqlmodel import Session
 from starlette.concurrency import run_in_threadpool
@@ -29,17 +28,17 @@ from app.api.deps import (
     SessionDep,
     SettingsDep,
     SiteDep,
-    bearer,
-    get_current_user,
     visible,
 )
 from app.api.errors import ProblemError, not_found, problem_responses
+from app.api.routing import PolicyRoute
 from app.config import Settings
 from app.jobs import lease, submit
 from app.models import (
     PLAN_FINAL_STATES,
     ApiKey,
     Plan,
+    PlanCellsPage,
     PlanCreate,
     PlanPublic,
     PlansPage,
@@ -49,19 +48,18 @@ from app.models import (
     Site,
 )
 
-router = APIRouter(tags=["plans"], responses=problem_responses(401, 404, 422))
+router = APIRouter(route_class=PolicyRoute, tags=["plans"], responses=problem_responses(401, 404, 422))
 PlanId = Annotated[int, Path(ge=1, le=MAX_ID, description="Id of the plan.")]
 SUMMARY_FIELDS = tuple(PlanSummary.model_fields)
 T = Plan.__table__  # type: ignore[attr-defined]
 KEEPALIVE_S = 15.0
 SSE_EVENT = {
-    "type": "object", "required": ["event", "data"],
-    "description": "One Server-Sent Event: `plan` (data: the plan without its result, as in lists) or `gone` "
-                   "(the plan was deleted with its site).",
+    "type": "object",
+    "description": "One Server-Sent Event: `plan` (data: the plan without its result, as in lists), `gone` (the plan "
+                   "was deleted with its site) or `revoked` (the stream's key was revoked); a first block sets `retry`.",
     "properties": {
-        "event": {"type": "string", "enum": ["plan", "gone"]},
-        "data": {"type": "string", "contentMediaType": "application/json",
-                 "contentSchema": {"$ref": "#/components/schemas/PlanSummary"}},
+        "event": {"type": "string", "enum": ["plan", "gone", "revoked"]},
+        "data": {"type": "string", "contentMediaType": "application/json"},
         "id": {"type": "string"},
         "retry": {"type": "integer"},
     },
@@ -95,10 +93,12 @@ def create(site: SiteDep, body: PlanCreate, session: SessionDep, user: CurrentUs
         plan = submit.new_plan(session, site, user.key_id, body, settings)
     except submit.SnapshotConflict as exc:
         raise ProblemError(409, str(exc)) from None
-    session.commit()
+    session.flush()
+    answer = PlanPublic.model_validate(plan, from_attributes=True)  # made before the commit: a failure changes nothing
+    session.commit()  # a plan is queued only once it is committed (a worker reads its row)
     submit.enqueue_plan(request.app.state, settings, plan.id)  # type: ignore[arg-type]
     response.headers["Location"] = plan_url(plan.id)  # type: ignore[arg-type]
-    return plan
+    return answer
 
 
 @router.get("/sites/{site_id}/plans", name="list", response_model=PlansPage)
@@ -116,11 +116,44 @@ def list_(site: SiteDep, session: SessionDep, page: PageDep,
                                      "limit": page.limit, "offset": page.offset})
 
 
+CELLS_INLINE = 2000
+"""A plan of at most this many robot × task pairs has its per-cell explanations in ``plans-get`` by
+default; a larger one leaves them out (``suitability.cells_omitted``) unless ``?cells=true``."""
+
+
+def _pairs(result: dict[str, Any] | None) -> int:
+    suitability = (result or {}).get("suitability") or {}
+    return len(suitability.get("robots", [])) * len(suitability.get("tasks", []))
+
+
 @router.get("/plans/{plan_id}", name="get", response_model=PlanPublic)
-def get(plan: PlanDep) -> Any:
+def get(plan: PlanDep, cells: Annotated[bool | None, Query(
+        description=f"Include the per-cell explanations of the suitability matrix (default: only for plans of at "
+                    f"most {CELLS_INLINE} robot × task pairs; all of them are paged at `/v1/plans/{{id}}/cells`).")] = None,
+        ) -> Any:
     """Status, progress, seconds per stage, attempts; the error (a problem document) when it
     failed; the plan result document when it succeeded."""
-    return plan
+    answer = {name: getattr(plan, name) for name in PlanPublic.model_fields}
+    result = plan.result
+    if result and (result.get("suitability") or {}).get("cells") is not None and not (
+            cells if cells is not None else _pairs(result) <= CELLS_INLINE):
+        answer["result"] = result | {"suitability": result["suitability"] | {"cells": None, "cells_omitted": True}}
+    return answer
+
+
+@router.get("/plans/{plan_id}/cells", name="cells", response_model=PlanCellsPage, responses=problem_responses(409))
+def cells_(plan: PlanDep, page: PageDep) -> Any:
+    """The per-cell explanations of the plan's suitability matrix, a page at a time: one item per
+    robot and task (robot by robot, tasks in the matrix's order). A plan without them is 409."""
+    suitability = (plan.result or {}).get("suitability") or {}
+    matrix = suitability.get("cells")
+    if matrix is None:
+        raise ProblemError(409, f"plan {plan.id} has no per-cell explanations (not finished, or explain_cells was off)")
+    robots, tasks = suitability["robots"], suitability["tasks"]
+    total = len(robots) * len(tasks)
+    data = [{"robot": robots[k // len(tasks)], "task": tasks[k % len(tasks)], **(matrix[k // len(tasks)][k % len(tasks)] or {})}
+            for k in range(page.offset, min(total, page.offset + page.limit))]
+    return {"data": data, "total": total, "limit": page.limit, "offset": page.offset}
 
 
 @router.get("/plans/{plan_id}/snapshot", name="snapshot", response_model=ScenarioDocument)
@@ -178,12 +211,6 @@ def cancel(plan: PlanDep, session: SessionDep, request: Request, response: Respo
 
 
 # --------------------------------------------------------------------------- events
-
-
-def stream_user(request: Request, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]) -> Principal:
-    """The caller, checked with a short session of its own (a stream must not hold a request slot)."""
-    with Session(request.app.state.engine, expire_on_commit=False) as session:
-        return get_current_user(session, request.app.state.settings, credentials)
 
 
 REVOKED = "revoked"
@@ -245,7 +272,7 @@ async def _stream(request: Request, engine: Engine, settings: Settings, plan_id:
             responses={200: {"content": {"text/event-stream": {"schema": SSE_EVENT}},
                              "description": "Server-Sent Events: `event: plan` with the plan (no result) on "
                                             "every change, ending after the final status"}})
-async def events(plan_id: PlanId, request: Request, user: Annotated[Principal, Depends(stream_user)]) -> StreamingResponse:
+async def events(plan_id: PlanId, request: Request, user: CurrentUser) -> StreamingResponse:
     """Follow a plan: one `plan` event now and one per change of status or progress; the stream
     ends after the event with the final status (`succeeded`, `failed`, `cancelled`)."""
     engine = request.app.state.engine

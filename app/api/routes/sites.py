@@ -2,28 +2,52 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Response
 from fastapi.responses import JSONResponse
 
 from app import documents
-from app.api.deps import CurrentUser, PageDep, SessionDep, SettingsDep, SiteDep
+from app.api.deps import (
+    CurrentUser,
+    PageDep,
+    SessionDep,
+    SettingsDep,
+    SiteDep,
+    SiteWriteDep,
+)
 from app.api.errors import problem_responses
 from app.api.pages import page_of
-from app.models import AttributeInfo, ScenarioDocument, Site, SiteCreate, SitePublic, SitesPage, SiteUpdate
+from app.api.routing import PolicyRoute
+from app.models import (
+    AttributeInfo,
+    ScenarioDocument,
+    Site,
+    SiteCreate,
+    SiteFields,
+    SitePublic,
+    SitesPage,
+    SiteUpdate,
+)
 
-router = APIRouter(prefix="/sites", tags=["sites"], responses=problem_responses(401, 422))
+router = APIRouter(route_class=PolicyRoute, prefix="/sites", tags=["sites"], responses=problem_responses(401, 422))
 ONE = problem_responses(404)
+Obstacles = Annotated[Literal["bitmap", "cells"], Query(
+    description="How the answer gives the obstacles: `bitmap` (`obstacle_bitmap`, compact) or `cells` (`obstacles`).")]
+
+
+def _public(site: Site, obstacles: str) -> dict[str, Any]:
+    return documents.site_public(site, cells=obstacles == "cells")
 
 
 @router.post("", name="create", status_code=201, response_model=SitePublic, responses=problem_responses(409, 413))
-def create(body: SiteCreate, session: SessionDep, user: CurrentUser, settings: SettingsDep) -> Any:  # type: ignore[valid-type]
-    """Create a site from width, height and obstacle cells, or from a MovingAI `.map` text."""
+def create(body: SiteCreate, session: SessionDep, user: CurrentUser, settings: SettingsDep,
+           obstacles: Obstacles = "bitmap") -> Any:
+    """Create a site from width, height and obstacles (cells or a bitmap), or from a MovingAI `.map` text."""
     site = documents.new_site(body, owner_id=user.key_id, max_grid_side=settings.max_grid_cells_per_side)
     session.add(site)
-    session.commit()
-    return site
+    session.flush()
+    return _public(site, obstacles)
 
 
 @router.get("", name="list", response_model=SitesPage)
@@ -31,46 +55,50 @@ def list_(
     session: SessionDep, user: CurrentUser, page: PageDep,
     name: Annotated[str | None, Query(max_length=200, description="Only sites with this name.")] = None,
 ) -> Any:
-    """The sites the caller may see, oldest first."""
+    """The sites the caller may see, oldest first; each with its obstacles' count, not the cells."""
     where = [] if user.is_admin else [Site.owner_id == user.key_id]
     if name is not None:
         where.append(Site.name == name)
-    return page_of(session, Site, where, page, SitesPage)
+    return page_of(session, Site, where, page, SitesPage, columns=tuple(SiteFields.model_fields))
 
 
 @router.post("/import", name="import", status_code=201, response_model=SitePublic, responses=problem_responses(409, 413))
-def import_(body: ScenarioDocument, session: SessionDep, user: CurrentUser, settings: SettingsDep) -> Any:
+def import_(body: ScenarioDocument, session: SessionDep, user: CurrentUser, settings: SettingsDep,
+            obstacles: Obstacles = "bitmap") -> Any:
     """Create a site with its robots and tasks from one scenario document, in one transaction."""
     data = body.model_dump(exclude_unset=True)
     site = documents.import_scenario(session, data, owner_id=user.key_id, max_grid_side=settings.max_grid_cells_per_side)
-    session.commit()
-    return site
+    session.flush()
+    return _public(site, obstacles)
 
 
 @router.get("/{site_id}", name="get", response_model=SitePublic, responses=ONE)
-def get(site: SiteDep) -> Any:
-    return site
+def get(site: SiteDep, obstacles: Obstacles = "bitmap") -> Any:
+    """The site with its obstacles (a bitmap, or with `?obstacles=cells` the cells)."""
+    return _public(site, obstacles)
 
 
 @router.patch("/{site_id}", name="update", response_model=SitePublic, responses=problem_responses(404, 409, 413))
-def update(site: SiteDep, body: SiteUpdate, session: SessionDep, settings: SettingsDep) -> Any:  # type: ignore[valid-type]
+def update(site: SiteWriteDep, body: SiteUpdate, session: SessionDep, settings: SettingsDep,
+           obstacles: Obstacles = "bitmap") -> Any:
     """Change a site; its robots and tasks must still fit (else 409 naming them)."""
     documents.update_site(session, site, body, max_grid_side=settings.max_grid_cells_per_side)
-    session.commit()
-    return site
+    session.flush()
+    return _public(site, obstacles)
 
 
 @router.delete("/{site_id}", name="delete", status_code=204, responses=ONE)
-def delete(site: SiteDep, session: SessionDep) -> Response:
+def delete(site: SiteWriteDep, session: SessionDep) -> Response:
     """Delete a site with its robots and tasks."""
     documents.delete_site(session, site)
-    session.commit()
+    session.flush()
     return Response(status_code=204)
 
 
 @router.get("/{site_id}/export", name="export", response_model=ScenarioDocument, responses=ONE)
 def export(site: SiteDep, session: SessionDep) -> Any:
-    """The site with its robots and tasks as one scenario document (the input of `sites-import`)."""
+    """The site with its robots and tasks as one scenario document (the input of `sites-import`);
+    a site with many obstacles gives them as `map` text."""
     return JSONResponse(documents.export_document(session, site))
 
 

@@ -7,41 +7,48 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request, Response
 
 from app import documents
-from app.api.deps import PageCacheDep, PageDep, SessionDep, SiteDep, TaskDep
+from app.api.deps import PageDep, SessionDep, SiteHeadDep, SiteWriteDep, TaskDep
 from app.api.errors import problem_responses
-from app.api.fastread import SiteHeadDep
 from app.api.pages import site_list_page
-from app.models import Task, TaskCreate, TaskPublic, TasksBulkCreate, TasksPage, TaskStatus, TaskUpdate
+from app.api.routing import PolicyRoute
+from app.models import (
+    Task,
+    TaskCreate,
+    TaskPublic,
+    TasksBulkCreate,
+    TasksPage,
+    TaskStatus,
+    TaskUpdate,
+)
 
-router = APIRouter(prefix="/sites/{site_id}/tasks", tags=["tasks"], responses=problem_responses(401, 404, 422))
+router = APIRouter(route_class=PolicyRoute, prefix="/sites/{site_id}/tasks", tags=["tasks"], responses=problem_responses(401, 404, 422))
 WRITE = problem_responses(409, 413)
 
 
 @router.post("", name="create", status_code=201, response_model=TaskPublic, responses=WRITE)
-def create(site: SiteDep, body: TaskCreate, session: SessionDep) -> Any:
+def create(site: SiteWriteDep, body: TaskCreate, session: SessionDep) -> Any:
     """Post a task (name unique on the site, location on a free cell, `depends_on` naming tasks of the site)."""
     (row,) = documents.add_tasks(session, site, [body], bulk=False)
-    session.commit()
+    session.flush()
     return row
 
 
 @router.post("/bulk", name="bulk-create", status_code=201, response_model=list[TaskPublic], responses=WRITE)
-def bulk_create(site: SiteDep, body: TasksBulkCreate, session: SessionDep) -> Any:  # type: ignore[valid-type]
+def bulk_create(site: SiteWriteDep, body: TasksBulkCreate, session: SessionDep) -> Any:
     """Post many tasks in one transaction: all or none. They may depend on each other."""
     rows = documents.add_tasks(session, site, body.tasks, bulk=True)
-    session.commit()
+    session.flush()
     return rows
 
 
 @router.get("", name="list", response_model=TasksPage)
 async def list_(
-    request: Request, caller: SiteHeadDep, page: PageDep, cache: PageCacheDep,
+    request: Request, site: SiteHeadDep, page: PageDep,
     status: Annotated[TaskStatus | None, Query(description="Only tasks with this status.")] = None,
     type: Annotated[str | None, Query(max_length=200, description="Only tasks of this type.")] = None,
 ) -> Any:
     """The site's tasks in the order they were posted."""
-    _, site = caller
-    return await site_list_page(request, cache, "tasks", Task, TasksPage, site, page, status, type)
+    return await site_list_page(request, "tasks", Task, TasksPage, site, page, status, type)
 
 
 @router.get("/{task_id}", name="get", response_model=TaskPublic)
@@ -50,19 +57,19 @@ def get(task: TaskDep) -> Any:
 
 
 @router.patch("/{task_id}", name="update", response_model=TaskPublic, responses=WRITE)
-def update(site: SiteDep, task: TaskDep, body: TaskUpdate, session: SessionDep) -> Any:  # type: ignore[valid-type]
+def update(site: SiteWriteDep, task: TaskDep, body: TaskUpdate, session: SessionDep) -> Any:
     """Change a task; renaming it renames it in the others' `depends_on`."""
     documents.update_task(session, site, task, body)
-    session.commit()
+    session.flush()
     return task
 
 
 @router.delete("/{task_id}", name="delete", status_code=204, responses=problem_responses(409))
 def delete(
-    site: SiteDep, task: TaskDep, session: SessionDep,
+    site: SiteWriteDep, task: TaskDep, session: SessionDep,
     cascade: Annotated[bool, Query(description="Also delete the tasks that depend on this one.")] = False,
 ) -> Response:
     """Delete a task. One that others depend on is refused (409) unless `cascade=true`."""
     documents.delete_task(session, site, task, cascade=cascade)
-    session.commit()
+    session.flush()
     return Response(status_code=204)

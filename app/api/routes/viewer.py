@@ -17,10 +17,11 @@ from pydantic import BaseModel, Field
 
 from app.api.deps import CurrentUser, SessionDep, SettingsDep
 from app.api.errors import ProblemError, problem_responses
+from app.api.routing import PolicyRoute
 from app.models import ApiKey, UTCDatetime
 from app.viewer.tokens import TOKEN_SECONDS, mint
 
-router = APIRouter(prefix="/viewer", tags=["viewer"], responses=problem_responses(401))
+router = APIRouter(route_class=PolicyRoute, prefix="/viewer", tags=["viewer"], responses=problem_responses(401, 422))
 
 
 class ViewerLink(BaseModel):

@@ -40,8 +40,8 @@ class NumberAttribute(AttributeBase):
 
     kind: Literal["number"] = "number"
     unit: str | None = None
-    min: float | None = Field(None, allow_inf_nan=False, description="Smallest possible value, in the unit.")
-    max: float | None = Field(None, allow_inf_nan=False, description="Largest possible value, in the unit.")
+    min: float | None = Field(None, strict=True, allow_inf_nan=False, description="Smallest possible value, in the unit.")
+    max: float | None = Field(None, strict=True, allow_inf_nan=False, description="Largest possible value, in the unit.")
 
     @field_validator("unit")
     @classmethod

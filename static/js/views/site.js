@@ -29,7 +29,7 @@ export async function renderSite(container, ctx) {
 
   async function load() {
     const [site, robots, tasks, vocabulary, closed, plans] = await Promise.all([
-      get(base), all(`${base}/robots`), all(`${base}/tasks`), get(`${base}/attributes`), choices(), latestPlans(base)]);
+      get(`${base}?obstacles=cells`), all(`${base}/robots`), all(`${base}/tasks`), get(`${base}/attributes`), choices(), latestPlans(base)]);
     Object.assign(state, {site, robots, tasks, vocabulary, choices: closed, plans: plans.plans, plansTotal: plans.total});
   }
 

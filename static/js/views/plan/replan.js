@@ -9,7 +9,7 @@
 
 import {post} from "../../api.js";
 import {announce, h, newId} from "../../dom.js";
-import {FieldErrors, cellValue, cellsFromText, field, input} from "../../forms.js";
+import {FieldErrors, cellValue, cellsFromText, field, input, numberOrText} from "../../forms.js";
 import {ProfileEditor} from "../../profile.js";
 import {cellFields, nextName} from "../site/editor.js";
 import {taskFields} from "../site/tasks.js";
@@ -141,7 +141,7 @@ export function replanSection(plan, snapshot, vocabulary, ctx, planMap) {
       };
       const options = {};
       for (const key of CARRIED_OPTIONS) if (plan.options && plan.options[key] !== undefined) options[key] = plan.options[key];
-      const atValue = /^\d+$/.test(at.value.trim()) ? Number(at.value.trim()) : at.value;
+      const atValue = numberOrText(at.value) ?? at.value;  // a number when it is one: bodies are read strictly
       const next = await post(`/sites/${plan.site_id}/plans`, {options, replan: {plan_id: plan.id, at: atValue, changes}});
       announce(`Plan ${next.id} queued`);
       ctx.navigate(`#/plans/${next.id}`);

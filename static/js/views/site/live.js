@@ -20,7 +20,7 @@ export function watch(page) {
     if (!ctx.alive()) return;
     const asked = Date.now();
     try {
-      const [site, plans] = await Promise.all([get(base), get(`${base}/plans?limit=1`)]);
+      const [site, plans] = await Promise.all([get(`${base}?obstacles=cells`), get(`${base}/plans?limit=1`)]);
       if (!ctx.alive()) return;
       if ((state.loadedAt || 0) >= asked) {
         // this page reloaded itself (its own edit) while the answers were on their way: they are not news
