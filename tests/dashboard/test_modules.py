@@ -172,7 +172,7 @@ def test_ties_and_the_reason_line(ui: Ui, server: Server):
     """, round0)
     assert got["reason"] == ("Candidate #6 was chosen; 2 of 3 methods rank it first (1 alone, 1 tied with others: Borda); "
                              "range prefers #0; it keeps 98 % of the best total suitability (27.1 of 27.6).")
-    assert got["summary"] == "Chosen because."
+    assert got["summary"] == "Chosen because. 2 of 3 methods rank it first or tied first."
     assert got["agreeing"] == ["borda", "cumulative"]  # without `agreeing`: the winner in the method's first tier
     assert got["texts"] == ["#0 = #6 = #2", "#6 › #0 = #2", "#1 › #0 › #2"]
     assert got["long"] == "#0 = #1 = #2 = #3 …"

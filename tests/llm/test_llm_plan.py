@@ -242,7 +242,8 @@ ADJUDICATION_SCENARIO = {
     "tasks": [{"name": "t1", "location": [2, 1], "requirements": {"payload_kg": {"min": 400}}},
               {"name": "t2", "location": [4, 1], "requirements": {"payload_kg": {"min": 300}}}],
 }
-CLOSE = PlanOptions(adjudication_margin=1.0, quality_floor=0.5)  # always ask; the swap is a candidate
+# the rounds: each round is a vote the adjudicator may be asked to decide; always ask; the swap is a candidate
+CLOSE = PlanOptions(schedule="rounds", adjudication_margin=1.0, quality_floor=0.5)
 
 
 def test_the_adjudicator_decides_a_close_round_and_records_why(server):
