@@ -3,7 +3,8 @@
 Everything under ``/v1`` (routers in :mod:`app.api.routes`), errors as
 problem+json, the body limit and idempotency middleware, operation ids
 ``f"{tag}-{name}"`` (``sites-create``, ``robots-list``…), and the dashboard's static
-files at ``/``. A new resource adds its router to :data:`ROUTERS`; the engine lives
+files at ``/``. A new resource is a module in :mod:`app.api.routes` with a ``router``
+(found by :func:`routers`, so nothing else names it); the engine lives
 in ``app.state.engine``, the settings in ``app.state.settings``.
 """
 
@@ -11,7 +12,9 @@ from __future__ import annotations
 
 import copy
 import gc
+import importlib
 import logging
+import pkgutil
 import weakref
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -25,23 +28,39 @@ from fastapi.staticfiles import StaticFiles
 from sqlalchemy import Engine
 from starlette.routing import compile_path
 
-from app.api import docs, errors
+from app.api import docs, errors, routes
+from app.api.routes import health
 from app.api import openapi as openapi_document
 from app.api.auth import HeadReader
 from app.api.cache import PageCache
 from app.api.methods import AllowedMethods, Dashboard
 from app.api.middleware import BodySizeLimit, CatchErrors, Idempotency
-from app.api.routes import dashboard, health, keys, plans, robots, sites, tasks, viewer
 from app.config import Settings, get_settings
 from app.db import engine_from_settings
 
 API_PREFIX = "/v1"
 GZIP_MIN_BYTES = 4096
 """Answers from this size on are gzip-compressed for clients that accept it (never an event stream)."""
-ROUTERS = (health.router, sites.router, robots.router, tasks.router, plans.router, keys.router, dashboard.router,
-           viewer.router)
-"""Included under ``/v1`` in this order; a new resource adds its router here (before the
-static files, which are mounted last at ``/`` and would shadow a router added later)."""
+
+
+def routers() -> tuple[APIRouter, ...]:
+    """The ``router`` of every module in :mod:`app.api.routes`, in the modules' name order.
+
+    Included under ``/v1`` before the static files, which are mounted last at ``/``. Paths
+    of different modules never overlap (each owns its prefix), so the order only decides the
+    order of the OpenAPI document's operations.
+    """
+    found = []
+    for info in sorted(pkgutil.iter_modules(routes.__path__), key=lambda m: m.name):
+        module = importlib.import_module(f"{routes.__name__}.{info.name}")
+        router = getattr(module, "router", None)
+        if isinstance(router, APIRouter):
+            found.append(router)
+    return tuple(found)
+
+
+ROUTERS = routers()
+"""Every resource's router (:func:`routers`)."""
 log = logging.getLogger("hvbta.api")
 
 
