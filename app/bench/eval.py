@@ -288,7 +288,8 @@ def _with_best(row: dict[str, Any], ratio: float | None) -> dict[str, Any]:
 
 def _hooks(server: Any) -> tuple[Any, Any]:
     """A fresh LLM stage and adjudicator on the local server (a fresh in-memory answer cache)."""
-    from app.engine.llm import LLMConfig, make_hooks
+    from app.llm.config import LLMConfig
+    from app.llm.stage import make_hooks
 
     config = LLMConfig(model=LLM_MODEL, api_base=server.url, api_key="bench", max_concurrency=4,
                        max_calls_per_plan=100_000, timeout_s=60)

@@ -1,6 +1,6 @@
 """``hvbta bench llm``: the LLM stage's wall time by concurrency, and with the database cache.
 
-Runs the stage (:class:`app.engine.llm.LLMScorer`) on a generated construction site whose
+Runs the stage (:class:`app.llm.stage.LLMScorer`) on a generated construction site whose
 free-text tasks make every robot's cell undetermined, against the tests' local
 OpenAI-compatible server (``tests/llm/fake_llm.py``, so it needs a checkout) answering each
 request after ``--latency`` seconds, through litellm's ``openai/`` provider. Per concurrency:
@@ -60,11 +60,12 @@ def command(robots: int, free_text_tasks: int, latency: float, concurrency_text:
     levels = _concurrency(concurrency_text)
     fake_llm = _server_module()
     from app.db import create_db_engine, migrate
-    from app.engine.llm import LLMConfig, make_hooks
     from app.engine.profiles import load_scenario
     from app.engine.scenarios import generate
     from app.engine.suitability import compute_suitability
-    from app.llm_setup import DatabaseAnswerCache
+    from app.llm.config import LLMConfig
+    from app.llm.database import DatabaseAnswerCache
+    from app.llm.stage import make_hooks
 
     doc = generate(robots, free_text_tasks + 1, seed=1, free_text_tasks=free_text_tasks)
     scenario = load_scenario(doc)

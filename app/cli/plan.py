@@ -8,7 +8,7 @@ reason goes to stderr), 2 bad input (the message names the option, the field or 
 ``HVBTA_*`` variable).
 
 With ``HVBTA_LLM_MODEL`` set (and no ``--no-llm``) the LLM stage and the adjudicator come
-from :func:`app.llm_setup.llm_hooks`; answers are cached in the settings' database when it
+from :func:`app.llm.setup.llm_hooks`; answers are cached in the settings' database when it
 exists and is migrated (otherwise a note on stderr says why they are not).
 """
 
@@ -25,9 +25,9 @@ from app.cli.inputs import options_from, scenario_from_file
 from app.cli.paths import OutputFile
 from app.cli.progress import Progress, pipeline_text
 from app.engine.assignment import DECISIONS
-from app.engine.llm import report_summary
 from app.engine.pipeline import PlanOptions, PlanResult, run_plan
 from app.engine.schedule import PLANNERS
+from app.llm.stage import report_summary
 
 EXIT_FAILED = 1
 
@@ -124,7 +124,8 @@ def _llm_hooks(settings: Any, *, enabled: bool) -> tuple[Any, Any, Any]:
     """The LLM stage, the adjudicator and the cache's database engine (all None without a model)."""
     if not enabled or not settings.llm_enabled:
         return None, None, None
-    from app.llm_setup import LLMSettingsError, cache_engine, llm_hooks
+    from app.llm.database import cache_engine
+    from app.llm.setup import LLMSettingsError, llm_hooks
 
     engine, why_not = cache_engine(settings)
     if why_not:

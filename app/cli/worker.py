@@ -45,8 +45,7 @@ def worker(concurrency: int | None) -> None:
     settings = settings_or_exit()
     configure_logging(settings)
     quiet_huey(settings.log_level)
-    from app.jobs.hooks import check_llm_settings
-    from app.llm_setup import LLMSettingsError
+    from app.llm.setup import LLMSettingsError, check_llm_settings
 
     try:
         check_llm_settings(settings)

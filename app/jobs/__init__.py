@@ -8,7 +8,6 @@ module             what it holds
 ``submit``         a request → the plan row (snapshot, options with defaults) → the queue
 ``lease``          the row's state machine: claim, heartbeat, finish, hand back, cancel
 ``job``            the plan job: run the pipeline on the snapshot, heartbeat and progress
-``hooks``          :func:`~app.jobs.hooks.pipeline_hooks`: the LLM stage and adjudicator
 ``recovery``       sweeps: plans whose worker died, queued plans missing from the queue
 ``worker``         one worker process: huey's consumer, sweeps, signals, health file
 ``supervisor``     child processes of ``hvbta serve``/``demo``/``worker --concurrency``

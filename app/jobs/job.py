@@ -7,7 +7,7 @@
 2. validate the snapshot and the options (``plan-invalid`` if they do not), refuse a
    snapshot without robots or tasks (``plan-empty``);
 3. run :func:`~app.engine.pipeline.run_plan` with the hooks of
-   :func:`~app.jobs.hooks.pipeline_hooks`, while a :class:`Heartbeat` thread writes
+   :func:`~app.llm.setup.llm_hooks`, while a :class:`Heartbeat` thread writes
    the heartbeat every ``HVBTA_HEARTBEAT_SECONDS`` and the latest progress (stage,
    fraction, detail, seconds per stage) at most every ``HVBTA_PROGRESS_SECONDS``;
 4. :func:`~app.jobs.lease.finish` with the result document (``succeeded``, or
@@ -41,10 +41,9 @@ from app.config import Settings
 from app.engine.pipeline import PlanCancelled, PlanOptions, run_plan
 from app.engine.profiles import load_scenario
 from app.jobs import lease
-from app.jobs.hooks import pipeline_hooks
 from app.jobs.problems import pipeline_problem, plan_problem
 from app.jobs.queue import PlanQueue, QueueError
-from app.llm_setup import LLMSettingsError
+from app.llm.setup import LLMSettingsError, llm_hooks
 
 log = logging.getLogger("hvbta.jobs")
 UNLIMITED_GRID = 1 << 30
@@ -243,7 +242,7 @@ def run_plan_job(ctx: WorkerContext, plan_id: int) -> str:
         return _finish(ctx, plan_id, "failed", error=plan_problem("plan-empty", detail, plan_id=plan_id, missing=missing))
 
     try:
-        hooks = pipeline_hooks(ctx.settings, ctx.engine)
+        hooks = llm_hooks(ctx.settings, ctx.engine)
     except LLMSettingsError as exc:
         return _finish(ctx, plan_id, "failed", error=plan_problem("plan-llm-settings", str(exc), plan_id=plan_id))
     beat = Heartbeat(ctx, plan_id, options.time_limit_s)

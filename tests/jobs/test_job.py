@@ -15,9 +15,9 @@ from sqlalchemy import event, update
 
 from app.jobs import job as job_module
 from app.jobs import lease
-from app.jobs.hooks import PipelineHooks
 from app.jobs.job import Heartbeat, WorkerContext, run_plan_job
 from app.jobs.queue import make_queue
+from app.llm.setup import LLMHooks
 from tests.api.harness import Api
 from tests.conftest import ROOT
 from tests.jobs.conftest import stuck_site, table1, wait_for
@@ -40,7 +40,7 @@ class SlowLLM:
 @pytest.fixture
 def slow_llm(monkeypatch) -> Callable[[float], None]:
     def install(seconds: float) -> None:
-        monkeypatch.setattr(job_module, "pipeline_hooks", lambda settings, engine=None: PipelineHooks(llm=SlowLLM(seconds)))
+        monkeypatch.setattr(job_module, "llm_hooks", lambda settings, engine=None: LLMHooks(llm=SlowLLM(seconds)))
     return install
 
 

@@ -8,7 +8,7 @@ from typing import Any
 
 import pytest
 
-from app.engine.llm import LLMConfig
+from app.llm.config import LLMConfig
 from tests.llm.fake_llm import FakeLLMServer
 
 MODEL = "openai/gpt-4o-mini"  # in litellm's local cost map: the cost is known

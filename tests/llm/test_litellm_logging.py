@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import logging
 
-from app.engine import llm
+from app.llm import client
 
 
 def test_litellm_loggers_are_quiet_and_propagate_to_our_handlers():
     logging.getLogger().setLevel(logging.INFO)  # as `hvbta worker` / `serve` configure it
-    llm._import_litellm()
+    client._import_litellm()
     for name in ("LiteLLM", "LiteLLM Router", "LiteLLM Proxy"):
         lib_log = logging.getLogger(name)
         assert lib_log.handlers == []

@@ -12,16 +12,13 @@ from sqlmodel import Session, select
 
 from app.config import Settings
 from app.db import create_db_engine, migrate
-from app.engine.llm import (
-    SCORE_PROMPT_VERSION,
-    CachedAnswer,
-    LLMAdjudicator,
-    LLMScorer,
-    MemoryAnswerCache,
-)
 from app.engine.pipeline import PlanOptions, run_plan
 from app.engine.profiles import load_scenario
-from app.llm_setup import DatabaseAnswerCache, LLMSettingsError, llm_hooks
+from app.llm.cache import CachedAnswer, MemoryAnswerCache
+from app.llm.database import DatabaseAnswerCache
+from app.llm.prompts import SCORE_PROMPT_VERSION
+from app.llm.setup import LLMSettingsError, llm_hooks
+from app.llm.stage import LLMAdjudicator, LLMScorer
 from app.models import LLMAnswer
 from tests.llm import fake_llm
 from tests.llm.conftest import MODEL, storm_document

@@ -24,18 +24,18 @@ SCRIPT = textwrap.dedent("""
             seen.append(("getaddrinfo", repr(args[0])))
     sys.addaudithook(hook)
 
-    import app.engine.llm as llm
     import app.engine.pipeline
-    lazy = "litellm" not in sys.modules          # importing the engine does not import litellm
+    from app.llm import client, stage as llm_stage
+    lazy = "litellm" not in sys.modules          # importing the engine and the client does not import litellm
     from tests.llm.fake_llm import FakeLLMServer, scores, anchoring_scores
     from tests.llm.conftest import config_for, storm_document
     from app.engine.profiles import load_scenario
     server = FakeLLMServer().start()
     server.reset(scores(anchoring_scores))
-    llm.litellm_module()
+    client.litellm_module()
     import os
     env = {k: os.environ.get(k) for k in ("LITELLM_LOCAL_MODEL_COST_MAP", "LITELLM_OFFLINE_MODE")}
-    stage, adjudicator = llm.make_hooks(config_for(server))
+    stage, adjudicator = llm_stage.make_hooks(config_for(server))
     doc = app.engine.pipeline.run_plan(load_scenario(storm_document()), llm=stage, adjudicator=adjudicator).to_json()
     import time; time.sleep(0.5)                  # anything litellm does in the background after a completion
     server.stop()

@@ -8,10 +8,10 @@ from typing import Any
 
 import pytest
 
-from app.engine.llm import make_hooks
 from app.engine.pipeline import PlanOptions, run_plan
 from app.engine.profiles import load_scenario
 from app.engine.scenarios import generate
+from app.llm.stage import make_hooks
 from tests.engine.test_pipeline import check_plan
 from tests.llm import fake_llm
 from tests.llm.conftest import MODEL, config_for, free_text_tasks, storm_document

@@ -1,4 +1,4 @@
-"""Prompts, cache keys and strict reply parsing of app.engine.llm (no server, no litellm)."""
+"""Prompts, cache keys and strict reply parsing of app.llm (no server, no litellm)."""
 
 from __future__ import annotations
 
@@ -10,25 +10,22 @@ import pytest
 from pydantic import ValidationError
 
 from app.engine.assignment import AdjudicationRequest
-from app.engine.llm import (
+from app.engine.profiles import load_scenario
+from app.engine.suitability import compute_suitability
+from app.llm.cache import CachedAnswer, MemoryAnswerCache
+from app.llm.config import LLMConfig
+from app.llm.parse import parse_adjudication, parse_json_object, parse_scores
+from app.llm.prompts import (
     ADJUDICATION_PROMPT_VERSION,
     SCORE_PROMPT_VERSION,
-    CachedAnswer,
-    LLMConfig,
-    MemoryAnswerCache,
     adjudication_messages,
     adjudication_payload,
     pair_key,
-    parse_adjudication,
-    parse_json_object,
-    parse_scores,
     robot_section,
     score_messages,
     site_section,
     task_section,
 )
-from app.engine.profiles import load_scenario
-from app.engine.suitability import compute_suitability
 from tests.llm.conftest import storm_document
 from tests.llm.fake_llm import prompt_document
 

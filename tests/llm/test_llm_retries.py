@@ -9,8 +9,8 @@ from typing import Any
 import pytest
 
 from app.config import Settings
-from app.engine.llm import MAX_RETRY_WAIT_S, _retry_after_s, retry_wait_s
-from app.llm_setup import llm_config
+from app.llm.retry import MAX_RETRY_WAIT_S, retry_after_s, retry_wait_s
+from app.llm.setup import llm_config
 from tests.llm import fake_llm
 from tests.llm.conftest import MODEL, storm_document
 from tests.llm.fake_llm import anchoring_scores
@@ -89,11 +89,11 @@ def test_retry_after_is_read_in_seconds():
         exc.response = SimpleNamespace(headers=headers)  # type: ignore[attr-defined]
         return exc
 
-    assert _retry_after_s(error({"retry-after": "2"})) == 2.0
-    assert _retry_after_s(error({"retry-after": "0.5"})) == 0.5
-    assert _retry_after_s(error({"retry-after": "Wed, 21 Oct 2026 07:28:00 GMT"})) is None  # a date: not used
-    assert _retry_after_s(error({})) is None
-    assert _retry_after_s(Exception("no response")) is None
+    assert retry_after_s(error({"retry-after": "2"})) == 2.0
+    assert retry_after_s(error({"retry-after": "0.5"})) == 0.5
+    assert retry_after_s(error({"retry-after": "Wed, 21 Oct 2026 07:28:00 GMT"})) is None  # a date: not used
+    assert retry_after_s(error({})) is None
+    assert retry_after_s(Exception("no response")) is None
 
 
 def test_the_wait_doubles_honours_retry_after_and_is_capped():
