@@ -10,8 +10,9 @@ set), so neither the import nor a completion fetches anything; the only network 
 configured model's API. Importing this module does not import litellm.
 
 **Retries.** A request answered 429 or 5xx, or whose connection failed, is retried up to
-``retries`` times after ``retry_backoff_s``, doubled each time (a provider's ``Retry-After`` of
-up to :data:`~app.llm.retry.MAX_RETRY_WAIT_S` seconds is honoured: :mod:`app.llm.retry`); each retry is one more call of the budget, and none is made
+``retries`` times after ``retry_backoff_s``, doubled each time (a provider's ``Retry-After``, in
+seconds or as an HTTP date, of up to :data:`~app.llm.retry.MAX_RETRY_WAIT_S` seconds is
+honoured: :mod:`app.llm.retry`); each retry is one more call of the budget, and none is made
 when the budget is used up. Timeouts and other errors (400, 401, 404…) are not retried: a
 timeout already cost ``timeout_s``, and a refused request would be refused again. litellm's own
 retries are off, so every HTTP request is one call of the budget.

@@ -14,7 +14,7 @@ import json
 import re
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
@@ -24,12 +24,14 @@ _BLOCK = re.compile(r"```json\n(.*?)\n```", re.DOTALL)
 
 @dataclass
 class Reply:
-    """What the server sends: ``content`` in a chat completion (status 200), or an error status."""
+    """What the server sends: ``content`` in a chat completion (status 200), or an error status;
+    ``headers`` are added to the response (e.g. ``Retry-After``)."""
 
     content: str | None = None
     status: int = 200
     delay_s: float = 0.0
     error: str = ""
+    headers: dict[str, str] = field(default_factory=dict)
 
 
 def prompt_document(body: dict[str, Any]) -> dict[str, Any]:
@@ -167,6 +169,8 @@ class FakeLLMServer:
                 self.send_response(reply.status)
                 self.send_header("Content-Type", "application/json")
                 self.send_header("Content-Length", str(len(raw)))
+                for name, value in reply.headers.items():
+                    self.send_header(name, value)
                 self.end_headers()
                 self.wfile.write(raw)
 
