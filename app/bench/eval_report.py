@@ -319,7 +319,7 @@ def report(runs: Sequence[dict[str, Any]], llm_rows: Sequence[dict[str, Any]], m
         f"free-text share {meta['free_text_share']:g}"),
         f"- path stage: `{meta['planner']}`, {meta['time_limit_s']:g} s per plan (shared by the rounds; a round that times out tries ECBS(1.2), then 1.8 and 3.6: docs/pipeline.md)",
         (f"- machine: {meta['cpus']} CPUs, Python {meta['python']} on {meta['platform']}, load average {load} before and "
-        f"{load_after} after (shared machine); wall time {meta['elapsed_s']:.0f} s"),
+        f"{load_after} after; wall time {meta['elapsed_s']:.0f} s"),
         "- files: [`runs.csv`](runs.csv) (every plan), "
         + ("[`llm.csv`](llm.csv) (the LLM comparison per scenario), " if meta.get("llm", True) else "")
         + "plots "

@@ -8,7 +8,7 @@ by the real pipeline (``--planner``, ECBS by default). Measured, medians of ``--
 
 * **start-up**: ``hvbta viewer --port 0`` as a new process on a SQLite database holding
   that plan, until its first ``GET /`` answers 200 (imports, database, viser, the page);
-  the issue's target is 3 s;
+  the target (``TARGET_STARTUP_S``) is 3 s;
 * **scene**: :func:`~app.viewer.scene.build_scene` from the stored documents (validation
   included), and drawing it into a viser scene (:class:`~app.viewer.draw.SceneDrawing`:
   every node and its messages);
@@ -19,7 +19,7 @@ by the real pipeline (``--planner``, ECBS by default). Measured, medians of ``--
 * the same scene and drawing on a ``--big-side`` site (default 256 × 256, a share
   ``--big-obstacles`` of obstacles: thousands of boxes in one batched mesh).
 
-Ratios are of figures measured in this run (or of the run against the issue's targets).
+Ratios are of figures measured in this run (or of the run against the targets).
 """
 
 from __future__ import annotations

@@ -251,7 +251,7 @@ class AssignmentResult:
         """The plan result's ``votes``, ``assignment``, ``unassigned_tasks``, ``unassigned_robots``
         (plus ``skipped_tasks`` and ``metrics``). ``votes.rounds`` holds every round; the
         top-level ``methods``/``candidates``/``hybrid``/``winner`` repeat round 0's (the
-        brief's single-round shape)."""
+        single-round shape)."""
         rounds = [self.round_json(r) for r in self.rounds]
         votes: dict[str, Any] = {"method": self.method, "rounds": rounds}
         if rounds:

@@ -3,7 +3,7 @@
 Both take ``scores``, a numpy ``n_robots × n_tasks`` matrix of finite values ≥ 0 where
 ``0`` means infeasible, and return a matching as a list of ``(robot, task)`` index pairs,
 sorted by robot: every robot at most one task, every task at most one robot, never a pair
-scored 0. They are the comparison points of the evaluation (issue 9) beside the optimal
+scored 0. They are the comparison points of the evaluation (``hvbta bench eval``) beside the optimal
 matcher (Jonker-Volgenant, ``scipy.optimize.linear_sum_assignment``).
 """
 

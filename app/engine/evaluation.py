@@ -1,4 +1,4 @@
-"""Metrics of an assignment, and the comparison methods of the evaluation (issue 9).
+"""Metrics of an assignment, and the comparison methods of the evaluation (``hvbta bench eval``).
 
 Every method runs through the same pipeline (:func:`~app.engine.pipeline.run_plan`): the
 same suitability matrix, the same **round rules** of :func:`~app.engine.assignment.assign`

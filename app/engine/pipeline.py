@@ -187,7 +187,7 @@ class PlanResult:
         return m
 
     def to_json(self) -> dict[str, Any]:
-        """The plan result document (the brief's "plan result"), JSON-ready.
+        """The plan result document, JSON-ready.
 
         ``status``, ``error``, ``options``, ``suitability``, ``llm``, ``votes``, ``assignment``,
         ``unassigned_tasks``, ``unassigned_robots``, ``skipped_tasks``, ``schedule``

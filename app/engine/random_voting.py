@@ -3,8 +3,9 @@
 Their code drew random complete assignments, let the voters rate them and took the
 voting winner; infeasible pairs in the winner were silently dropped. With U[0, 1]
 suitability and 20 % infeasible pairs it reached only 0.45–0.59 of the optimal total
-(see ``notes/voting.md``). This module reproduces the scheme with our six methods, so the
-benchmark and the evaluation can show it beside the engine's strong candidates.
+(measured on their code: ``../shared/notes/voting.md``). This module reproduces the scheme
+with our six methods, so the benchmark and the evaluation can show it beside the engine's
+strong candidates.
 
 One round draws ``candidates`` random assignments (:func:`app.engine.allocation.random_candidates`,
 feasible or not), rates them with the same ballots as :func:`app.engine.assignment.assign`

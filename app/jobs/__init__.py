@@ -1,4 +1,4 @@
-"""Plans as durable background jobs (issue 5). The plan row in the database is the truth;
+"""Plans as durable background jobs. The plan row in the database is the truth;
 the queue (huey on SQLite by default, on Redis at scale) carries plan ids only.
 
 =================  ========================================================================

@@ -1,4 +1,4 @@
-"""Plans (the job rows of issue 5) and cached LLM answers (issue 6).
+"""Plans (the rows of the background jobs) and cached LLM answers.
 
 Revision ID: 0002
 Revises: 0001

@@ -1,4 +1,4 @@
-"""Plans: progress detail, seconds per stage, when last enqueued, the re-plan summary (issue 5).
+"""Plans: progress detail, seconds per stage, when last enqueued, the re-plan summary.
 
 Revision ID: 0003
 Revises: 0002
