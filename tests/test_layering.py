@@ -43,6 +43,6 @@ def test_every_registered_command_imports():
 
     ctx = click.Context(main)
     for name in COMMANDS:
-        main.get_command(ctx, name)  # raises if a built module is broken
+        assert isinstance(main.get_command(ctx, name), click.Command), name  # raises if its module is missing or broken
     for name in BENCHMARKS:
-        bench.get_command(click.Context(bench), name)
+        assert isinstance(bench.get_command(click.Context(bench), name), click.Command), name
