@@ -1,16 +1,21 @@
-"""Shared fixtures: the real PostgreSQL and Redis servers, repository paths.
+"""Shared fixtures: the real PostgreSQL and Redis servers, repository paths; waiting for a condition.
 
 PostgreSQL and Redis are used for real. Each test run creates its own database
 (``hvbta_test_<random>``, dropped at the end) and its own Redis key prefix.
 Where a server is not reachable the tests that need it skip with the reason, or
 fail when ``HVBTA_REQUIRE_SERVICES=1`` (set by ``.ci/run``).
+
+Tests wait for conditions, never for a fixed time: :func:`wait_until` polls a predicate
+until it holds. Its deadline only stops a hang, so it is generous (:data:`WAIT_S`): the
+suite runs on a loaded 2-core machine, where a second can pass between two looks.
 """
 
 from __future__ import annotations
 
 import os
 import secrets
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from typing import Any
 from pathlib import Path
 
@@ -36,6 +41,20 @@ POSTGRES_ADMIN_URL = os.environ.get("HVBTA_TEST_POSTGRES_URL", "postgresql://pos
 REDIS_URL = os.environ.get("HVBTA_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
 REQUIRE_SERVICES = os.environ.get("HVBTA_REQUIRE_SERVICES", "") not in ("", "0", "false", "no")
 RUN_ID = secrets.token_hex(4)
+WAIT_S = 60.0  # how long a condition may take to come true before a test fails (a hang, not slowness)
+
+
+def wait_until(predicate: Callable[[], Any], *, what: str, timeout: float = WAIT_S, every: float = 0.02) -> Any:
+    """Poll ``predicate`` every ``every`` seconds until it returns something truthy, and return
+    that; fail the test, naming ``what`` was awaited, once ``timeout`` seconds have passed."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out after {timeout:g} s waiting for {what}", pytrace=False)
+        time.sleep(every)
 
 
 def service_missing(what: str, why: str) -> None:

@@ -17,7 +17,7 @@ from sqlmodel import Session
 from app.api import create_app
 from app.apikeys import create_key
 from app.config import Settings
-from tests.conftest import TABLE_1
+from tests.conftest import TABLE_1, wait_until
 
 
 def table1() -> dict[str, Any]:
@@ -72,7 +72,6 @@ def serve_in_thread(app: FastAPI) -> Iterator[str]:
     """Run ``app`` with uvicorn on a free local port in a thread; yields its base URL."""
     import socket
     import threading
-    import time
 
     import uvicorn
 
@@ -82,11 +81,9 @@ def serve_in_thread(app: FastAPI) -> Iterator[str]:
     server = uvicorn.Server(uvicorn.Config(app, log_config=None, access_log=False, lifespan="off"))
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError("uvicorn did not start")
-        time.sleep(0.02)
+    wait_until(lambda: server.started or not thread.is_alive(), what="uvicorn to start")
+    if not server.started:
+        raise RuntimeError("uvicorn did not start")
     try:
         yield f"http://127.0.0.1:{port}"
     finally:

@@ -8,7 +8,6 @@ import re
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import httpx
@@ -20,7 +19,7 @@ from click.testing import CliRunner
 
 from app.cli import main
 from app.config import get_settings
-from tests.conftest import ROOT
+from tests.conftest import ROOT, wait_until
 
 
 @pytest.fixture
@@ -104,16 +103,14 @@ def test_serve_migrates_sqlite_and_the_healthcheck_sees_it(tmp_path):
     server = subprocess.Popen([sys.executable, "-m", "app.cli", "serve"], env=env, cwd=ROOT,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            up = subprocess.run(check, env=env, capture_output=True, text=True, timeout=30)
-            if up.returncode == 0 or time.monotonic() > deadline or server.poll() is not None:
-                break
-            time.sleep(0.3)
-        assert up.returncode == 0, up.stderr
-        health = httpx.get(f"http://127.0.0.1:{port}/v1/health", timeout=5).json()
+        def passes() -> bool:
+            assert server.poll() is None, server.stdout.read() if server.stdout else "hvbta serve exited"
+            return subprocess.run(check, env=env, capture_output=True, text=True, timeout=30).returncode == 0
+
+        wait_until(passes, what="the image's healthcheck to pass", every=0.3)
+        health = httpx.get(f"http://127.0.0.1:{port}/v1/health", timeout=30).json()
         assert health["status"] == "ok" and health["database"] == "ok"
-        assert httpx.get(f"http://127.0.0.1:{port}/v1/sites", timeout=5).status_code == 401
+        assert httpx.get(f"http://127.0.0.1:{port}/v1/sites", timeout=30).status_code == 401
         assert (tmp_path / "var" / "hvbta.db").exists()
     finally:
         server.terminate()

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, TABLE_1
+from tests.conftest import ROOT, TABLE_1, wait_until
 
 WAIT_S = 120.0
 ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
@@ -142,10 +142,11 @@ def test_serve_prints_the_dashboard_docs_and_viewer_urls_once(env, tmp_path):
         proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--no-viewer",
                                  "--plan-workers", "1"], cwd=tmp_path, env=env, stdout=sink, stderr=subprocess.STDOUT)
         try:
-            deadline = time.monotonic() + WAIT_S
-            while "API docs" not in log.read_text():
-                assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
-                time.sleep(0.1)
+            def printed() -> bool:
+                assert proc.poll() is None, log.read_text()
+                return "API docs" in log.read_text()
+
+            wait_until(printed, what="hvbta serve to print its addresses", timeout=WAIT_S, every=0.1)
         finally:
             proc.send_signal(signal.SIGINT)
             proc.wait(timeout=60)

@@ -136,7 +136,7 @@ class Ui:
 
 def make_ui(browser: Any, server: Server, viewport: dict[str, int], **context: Any) -> Iterator[Ui]:
     ctx = browser.new_context(viewport=viewport, **context)
-    ctx.set_default_timeout(20_000)
+    ctx.set_default_timeout(WAIT_MS)  # every action and wait: generous, it only stops a hang
     page = ctx.new_page()
     ui = Ui(page, server.url)
     page.on("console", lambda msg: ui.console_errors.append((msg.text, msg.location.get("url", "")))

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import json
-import time
 from typing import Any
 
-from tests.conftest import ROOT
+from tests.conftest import ROOT, wait_until
 
 WAIT_MS = 60_000
 
@@ -80,14 +79,18 @@ def wait_for_status(page: Any, status: str, timeout: float = WAIT_MS) -> None:
         page.locator(f'.results[data-ready="{status}"]').wait_for(timeout=timeout, state="attached")
 
 
+def plan_site(server: Any, key: str, site_id: int, options: dict | None = None) -> dict:
+    """Plan site ``site_id`` through the API; returns the plan once it has ended (succeeded or failed)."""
+    plan = server.post(f"/v1/sites/{site_id}/plans", key, {"options": options or {}})
+    return wait_until(lambda: (p := server.get(f"/v1/plans/{plan['id']}", key))["status"] in ("succeeded", "failed") and p,
+                      what=f"plan {plan['id']} to end", every=0.05)
+
+
 def planned(server: Any, key: str, doc: dict, options: dict | None = None) -> tuple[dict, dict]:
-    """Import ``doc`` as a site of ``key`` and plan it through the API; waits for the plan to succeed."""
+    """Import ``doc`` as a site of ``key`` and plan it through the API; the plan must succeed."""
     site = server.post("/v1/sites/import", key, doc)
-    plan = server.post(f"/v1/sites/{site['id']}/plans", key, {"options": options or {}})
-    deadline = time.monotonic() + WAIT_MS / 1000
-    while (status := server.get(f"/v1/plans/{plan['id']}", key)["status"]) != "succeeded":
-        assert status in ("queued", "running") and time.monotonic() < deadline, f"the plan is {status}"
-        time.sleep(0.05)
+    plan = plan_site(server, key, site["id"], options)
+    assert plan["status"] == "succeeded", plan["error"]
     return site, plan
 
 

@@ -3,12 +3,10 @@
 
 from __future__ import annotations
 
-import time
-
 import pytest
 
 from tests.dashboard.conftest import Server, Ui
-from tests.dashboard.helpers import wait_for_status
+from tests.dashboard.helpers import plan_site, wait_for_status
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -19,20 +17,11 @@ WORDS = {"site": {"name": "storm", "width": 6, "height": 4},
                    {"name": "Lift", "location": [1, 3], "requirements": {"payload_kg": {"min": 200}}}]}
 
 
-def planned(server: Server, key: str, site_id: int, options: dict) -> int:
-    plan = server.post(f"/v1/sites/{site_id}/plans", key, {"options": options})
-    deadline = time.monotonic() + 60
-    while server.get(f"/v1/plans/{plan['id']}", key)["status"] not in ("succeeded", "failed"):
-        assert time.monotonic() < deadline
-        time.sleep(0.05)
-    return plan["id"]
-
-
 def test_fallback_cells_and_plans_without_explanations(ui: Ui, server: Server):
     key = server.key()
     site = server.post("/v1/sites/import", key, WORDS)
-    with_cells = planned(server, key, site["id"], {})
-    without = planned(server, key, site["id"], {"explain_cells": False})
+    with_cells = plan_site(server, key, site["id"])["id"]
+    without = plan_site(server, key, site["id"], {"explain_cells": False})["id"]
     result = server.get(f"/v1/plans/{with_cells}", key)["result"]
     assert result["suitability"]["cells"][0][0]["source"] == "fallback"
     page = ui.page

@@ -4,13 +4,12 @@ which scroll in their own boxes; the map is tappable; the explanation tooltip st
 from __future__ import annotations
 
 import json
-import time
 
 import pytest
 
 from tests.conftest import TABLE_1
 from tests.dashboard.conftest import PHONE, Server, Ui
-from tests.dashboard.helpers import cell_point, choose_mode, wait_for_status
+from tests.dashboard.helpers import cell_point, choose_mode, planned, wait_for_status
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -20,21 +19,11 @@ def no_page_overflow(page) -> None:
     assert width <= PHONE["width"], f"the page is {width} px wide on a {PHONE['width']} px screen"
 
 
-def planned_table_1(server: Server, key: str) -> tuple[dict, dict]:
-    site = server.post("/v1/sites/import", key, json.loads(TABLE_1.read_text()))
-    plan = server.post(f"/v1/sites/{site['id']}/plans", key, {})
-    deadline = time.monotonic() + 60
-    while server.get(f"/v1/plans/{plan['id']}", key)["status"] != "succeeded":
-        assert time.monotonic() < deadline, "the plan did not succeed"
-        time.sleep(0.05)
-    return site, plan
-
-
 def test_phone_layout(phone_ui: Ui, server: Server):
     ui = phone_ui
     page = ui.page
     key = server.key("manager", "phone")
-    site, plan = planned_table_1(server, key)
+    _, plan = planned(server, key, json.loads(TABLE_1.read_text()))
     ui.sign_in(key)
     page.get_by_role("link", name="table-1").wait_for()
     no_page_overflow(page)

@@ -18,7 +18,8 @@ from app.engine.pipeline import PlanOptions
 from app.jobs.submit import EXPLAIN_CELLS_MAX
 from tests.api.harness import Api
 from tests.api.test_sites import fields, problem
-from tests.jobs.conftest import stuck_site, table1, wait_for
+from tests.conftest import wait_until
+from tests.jobs.conftest import stuck_site, table1
 
 
 def post_plan(api: Api, site_id: int, body: dict[str, Any] | None = None, headers: dict[str, str] | None = None,
@@ -37,7 +38,7 @@ def until_final(api: Api, plan_id: int, timeout: float = 60) -> dict[str, Any]:
     def final() -> dict[str, Any] | None:
         plan = plan_of(api, plan_id)
         return plan if plan["status"] in ("succeeded", "failed", "cancelled") else None
-    return wait_for(f"plan {plan_id} to finish", final, timeout, every=0.05)
+    return wait_until(final, what=f"plan {plan_id} to finish", timeout=timeout, every=0.05)
 
 
 def import_site(api: Api, document: dict[str, Any], headers: dict[str, str] | None = None) -> dict[str, Any]:
@@ -190,7 +191,7 @@ def test_a_queued_plan_cancels_at_once(jobs_api: Api, start_worker):
     assert response.status_code == 200 and response.json()["status"] == "cancelled"
     assert api.client.post(f"/v1/plans/{plan['id']}/cancel", headers=api.admin).status_code == 200  # again: no-op
     worker = start_worker(api)  # its id is still on the queue: the worker must not run it
-    wait_for("the worker to skip the cancelled plan", lambda: (plan["id"], "skipped") in worker.outcomes, 20)
+    wait_until(lambda: (plan["id"], "skipped") in worker.outcomes, what="the worker to skip the cancelled plan")
     done = plan_of(api, plan["id"])
     assert done["status"] == "cancelled" and done["attempts"] == 0 and done["result"] is None
 
@@ -200,7 +201,7 @@ def test_a_running_plan_cancels_at_its_next_checkpoint(jobs_api: Api, start_work
     site = import_site(api, stuck_site())
     plan = post_plan(api, site["id"], {"options": {"time_limit_s": 30, "schedule": "rounds"}}).json()
     start_worker(api)
-    wait_for("the plan to reach its paths", lambda: plan_of(api, plan["id"])["stage"] == "paths", 20)
+    wait_until(lambda: plan_of(api, plan["id"])["stage"] == "paths", what="the plan to reach its paths")
     response = api.client.post(f"/v1/plans/{plan['id']}/cancel", headers=api.admin)
     assert response.status_code == 202 and response.json()["cancel_requested"] is True
     done = until_final(api, plan["id"], timeout=10)  # far less than the 30 s the plan would take

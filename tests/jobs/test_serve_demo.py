@@ -7,7 +7,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import httpx
@@ -17,8 +16,8 @@ from click.testing import CliRunner
 from app.cli import main
 from app.config import get_settings
 from app.db import migrate
-from tests.conftest import ROOT
-from tests.jobs.conftest import FAST_ENV, table1, wait_for
+from tests.conftest import ROOT, wait_until
+from tests.jobs.conftest import FAST_ENV, table1
 
 
 def free_port() -> int:
@@ -93,16 +92,16 @@ def test_serve_runs_the_api_and_a_worker_and_stops_them_on_ctrl_c(run):
 
     def healthy() -> bool:
         try:
-            return httpx.get(f"{base}/v1/health", timeout=2).status_code == 200
+            return httpx.get(f"{base}/v1/health", timeout=30).status_code == 200
         except httpx.HTTPError:
             return serve.process.poll() is not None and pytest.fail(serve.text())
-    wait_for("the API", healthy, timeout=60, every=0.2)
+    wait_until(healthy, what="the API", every=0.2)
     kids = children_of(serve.process.pid)
     assert len(kids) == 2  # the API and one plan worker, each its own process
-    site = httpx.post(f"{base}/v1/sites/import", json=table1(), timeout=10).json()
-    plan = httpx.post(f"{base}/v1/sites/{site['id']}/plans", json={}, timeout=10).json()
-    done = wait_for("the plan", lambda: (p := httpx.get(f"{base}/v1/plans/{plan['id']}", timeout=5).json())["status"]
-                    in ("succeeded", "failed") and p, timeout=60, every=0.1)
+    site = httpx.post(f"{base}/v1/sites/import", json=table1(), timeout=30).json()
+    plan = httpx.post(f"{base}/v1/sites/{site['id']}/plans", json={}, timeout=30).json()
+    done = wait_until(lambda: (p := httpx.get(f"{base}/v1/plans/{plan['id']}", timeout=30).json())["status"]
+                      in ("succeeded", "failed") and p, what="the plan", every=0.1)
     assert done["status"] == "succeeded" and done["worker_id"].split(":")[1] in {str(k) for k in kids}
     serve.process.send_signal(signal.SIGINT)
     assert serve.process.wait(timeout=30) == 0
@@ -126,8 +125,8 @@ def test_demo_on_an_existing_data_directory_prints_the_summary_and_stops_on_ctrl
     migrate(f"sqlite:///{data / 'hvbta.db'}", "0002")  # a data directory from an older version
     port, viewer_port = free_port(), free_port()
     demo = run("demo", "--data-dir", str(data), "--port", str(port), "--viewer-port", str(viewer_port))
-    wait_for("the demo's summary", lambda: "Serving until Ctrl-C." in demo.text() or demo.process.poll() is not None,
-             timeout=120, every=0.2)
+    wait_until(lambda: "Serving until Ctrl-C." in demo.text() or demo.process.poll() is not None,
+               what="the demo's summary", timeout=120, every=0.2)
     out = demo.text()
     assert "Serving until Ctrl-C." in out, out
     assert "table-1 (site 1, 3 robots × 2 tasks): plan 1 succeeded" in out, out
@@ -137,7 +136,7 @@ def test_demo_on_an_existing_data_directory_prints_the_summary_and_stops_on_ctrl
     assert f"Dashboard  http://127.0.0.1:{port}/" in out and f"API docs   http://127.0.0.1:{port}/v1/docs" in out
     assert f"Viewer     http://127.0.0.1:{viewer_port}/" in out  # hvbta viewer exists: the demo runs it
     assert httpx.get(f"http://127.0.0.1:{viewer_port}/", timeout=10).status_code == 200
-    plans = [httpx.get(f"http://127.0.0.1:{port}/v1/plans/{i}", timeout=5).json() for i in (1, 2)]
+    plans = [httpx.get(f"http://127.0.0.1:{port}/v1/plans/{i}", timeout=30).json() for i in (1, 2)]
     assert [p["status"] for p in plans] == ["succeeded", "succeeded"]
     kids = children_of(demo.process.pid)
     demo.process.send_signal(signal.SIGINT)
@@ -178,4 +177,3 @@ def test_demo_on_a_port_in_use_or_a_file_as_data_directory_says_so(cli_env, tmp_
     (tmp_path / "file").write_text("x")
     result = CliRunner().invoke(main, ["demo", "--data-dir", str(tmp_path / "file")])
     assert result.exit_code == 2 and "--data-dir" in result.output, result.output
-    time.sleep(0)  # nothing was started: no child to wait for

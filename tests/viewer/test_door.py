@@ -26,10 +26,9 @@ from app.viewer.door import COOKIE, allowed_hosts, host_name, origin_host
 from app.viewer.server import Viewer
 from app.viewer.store import PlanStore, read_only_engine
 from app.viewer.tokens import TokenError, claims, mint, verify
-from tests.conftest import TABLE_1
+from tests.conftest import TABLE_1, WAIT_S, wait_until
 from tests.viewer.conftest import add_plan
 
-WAIT_S = 30.0
 CAMERA = msgspec.msgpack.encode({"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.0, 0.0, 10.0],
                                  "fov": 1.0, "near": 0.01, "far": 1000.0, "image_height": 600, "image_width": 800,
                                  "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]})
@@ -158,18 +157,9 @@ def open_tab(viewer: Viewer, *, cookie: str | None, host: str = "127.0.0.1", ori
 
 
 def sessions_after(viewer: Viewer, count: int) -> list:
-    deadline = time.monotonic() + WAIT_S
-    while len(viewer.sessions) < count:
-        assert time.monotonic() < deadline, f"{len(viewer.sessions)} tabs, expected {count}"
-        time.sleep(0.02)
+    """The viewer's tabs, once there are ``count`` of them."""
+    wait_until(lambda: len(viewer.sessions) >= count, what=f"{count} tabs")
     return list(viewer.sessions.values())
-
-
-def wait_until(condition, what: str) -> None:
-    deadline = time.monotonic() + WAIT_S
-    while not condition():
-        assert time.monotonic() < deadline, what
-        time.sleep(0.02)
 
 
 def test_foreign_hosts_and_origins_are_refused(door):
@@ -230,7 +220,7 @@ def test_two_managers_see_only_their_own_sites_and_an_admin_sees_both(door):
             new = add_plan(t.url, t.sites["south"])
             south = next(s for s in sessions if s.identity.name == "south")
             await asyncio.to_thread(wait_until, lambda: south.newer is not None and south.newer.id == new,
-                                    "south was not offered its new plan")
+                                    what="south to be offered its new plan")
             assert north.newer is None and new not in north.catalog.plan_ids()
             assert south.plan_id == t.plans["south"]  # offered, not switched to: "Follow new plans" is off
         finally:
@@ -256,7 +246,7 @@ def test_a_revoked_key_loses_its_tab_and_its_links(door):
             finally:
                 engine.dispose()
             await asyncio.to_thread(wait_until, lambda: session.identity is None and session.catalog.sites == (),
-                                    "the revoked key's tab kept its sites")
+                                    what="the revoked key's tab to lose its sites")
             assert session.scene is None
         finally:
             await tab.close()

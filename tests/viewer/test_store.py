@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import pytest
 from sqlalchemy import text
 from sqlalchemy.exc import OperationalError
@@ -12,6 +10,7 @@ from app.db import create_db_engine, migrate
 from app.viewer.scene import build_scene
 from app.viewer.server import Viewer
 from app.viewer.store import PlanStore, StoreUnavailable, read_only_engine
+from tests.conftest import wait_until
 from tests.viewer.conftest import add_plan
 
 
@@ -107,7 +106,7 @@ def test_a_reused_plan_id_is_not_served_from_the_cache(seeded_db, store, table1)
     from sqlalchemy import delete
 
     from app.db import create_db_engine, session_scope
-    from app.models import Plan
+    from app.models import Plan, utcnow
 
     pid = add_plan(seeded_db.url, seeded_db.site_id, result=table1[1])
     store.plan(pid)  # cached
@@ -117,7 +116,8 @@ def test_a_reused_plan_id_is_not_served_from_the_cache(seeded_db, store, table1)
             session.exec(delete(Plan).where(Plan.id == pid))  # type: ignore[call-overload]
     finally:
         engine.dispose()
-    time.sleep(0.002)  # another finish time
+    deleted_at = utcnow()  # after the first plan's finish time
+    wait_until(lambda: utcnow() > deleted_at, what="the clock to pass the first plan's finish time")  # the new one differs
     again = add_plan(seeded_db.url, seeded_db.site_id, result=dict(table1[1], marker="the new plan"))
     assert again == pid  # SQLite reused the id
     store.catalog()
