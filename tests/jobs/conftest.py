@@ -3,7 +3,7 @@
 * ``jobs_api`` — the API (``tests.api.harness``) on SQLite *and* on the real PostgreSQL
   (``[sqlite]``/``[postgres]``), each test on a database of its own module (so a
   worker's recovery sweep never meets another module's leftovers), huey on SQLite in
-  the test's temp directory, heartbeats every 0.1 s with a 1 s timeout.
+  the test's temp directory, heartbeats every 0.1 s with a 10 s timeout (``FAST``).
 * ``start_worker(api)`` — a :class:`~app.jobs.worker.PlanWorker` on that API's database
   and queue, run in a thread; stopped at the end of the test.
 * ``worker_process(env)`` — ``python -m app.cli worker`` as a real process (own session,
@@ -20,7 +20,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -35,14 +34,16 @@ from tests.conftest import ROOT, TABLE_1
 
 FAST = {
     "heartbeat_seconds": 0.1,
-    "heartbeat_timeout_seconds": 2.5,  # 1 s was taken over by recovery under a loaded CI machine
+    # A beat every 0.1 s, but a plan is taken over only after 10 s without one: on a loaded
+    # machine a busy worker's heartbeat thread can wait seconds for its turn, and a takeover
+    # then would be a wrong second attempt. Tests of a dead worker wait for the 10 s.
+    "heartbeat_timeout_seconds": 10.0,
     "progress_seconds": 0.1,
     "queue_poll_seconds": 0.02,
     "events_poll_seconds": 0.05,
     "shutdown_grace_seconds": 2.0,
 }
 FAST_ENV = {f"HVBTA_{k.upper()}": str(v) for k, v in FAST.items()}
-WAIT_S = 60.0
 
 
 def table1() -> dict[str, Any]:
@@ -57,18 +58,6 @@ def stuck_site() -> dict[str, Any]:
             "robots": [{"name": "A", "start": [0, 0], "capabilities": {"payload_kg": 500}},
                        {"name": "B", "start": [3, 0], "capabilities": {"payload_kg": 10}}],
             "tasks": [{"name": "far end", "location": [6, 0], "requirements": {"payload_kg": {"min": 100}}}]}
-
-
-def wait_for(what: str, probe: Callable[[], Any], timeout: float = WAIT_S, every: float = 0.02) -> Any:
-    """Poll ``probe`` until it returns something truthy (returned); fail after ``timeout``."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = probe()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            pytest.fail(f"timed out after {timeout:g} s waiting for {what}")
-        time.sleep(every)
 
 
 @pytest.fixture(scope="module")

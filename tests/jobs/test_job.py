@@ -19,28 +19,36 @@ from app.jobs.hooks import PipelineHooks
 from app.jobs.job import Heartbeat, WorkerContext, run_plan_job
 from app.jobs.queue import make_queue
 from tests.api.harness import Api
-from tests.conftest import ROOT
-from tests.jobs.conftest import stuck_site, table1, wait_for
+from tests.conftest import ROOT, WAIT_S, wait_until
+from tests.jobs.conftest import stuck_site, table1
 
 CONSTRUCTION = json.loads((ROOT / "app" / "engine" / "data" / "construction-30x60.json").read_text())
 
 
 class SlowLLM:
-    """An LLM stage whose model takes ``seconds`` to answer (and answers nothing new):
-    the pipeline has no checkpoint while it waits, like a real request in flight."""
+    """An LLM stage whose model answers (nothing new) once ``seconds`` have passed since it was
+    asked, or, with ``release``, once the test sets that event: the pipeline has no checkpoint
+    while it waits, like a real request in flight. ``asked`` is set when the stage starts."""
 
-    def __init__(self, seconds: float) -> None:
-        self.seconds = seconds
+    def __init__(self, seconds: float = 0.0, release: threading.Event | None = None) -> None:
+        self.seconds, self.release = seconds, release
+        self.asked = threading.Event()
 
     def score(self, scenario: Any, matrix: Any) -> tuple[Any, dict[str, Any]]:
-        time.sleep(self.seconds)
+        self.asked.set()
+        if self.release is not None:
+            assert self.release.wait(WAIT_S), "the test never let the model answer"
+        else:
+            time.sleep(self.seconds)
         return matrix, {"model": "slow", "calls": 1}
 
 
 @pytest.fixture
-def slow_llm(monkeypatch) -> Callable[[float], None]:
-    def install(seconds: float) -> None:
-        monkeypatch.setattr(job_module, "pipeline_hooks", lambda settings, engine=None: PipelineHooks(llm=SlowLLM(seconds)))
+def slow_llm(monkeypatch) -> Callable[..., SlowLLM]:
+    def install(seconds: float = 0.0, release: threading.Event | None = None) -> SlowLLM:
+        model = SlowLLM(seconds, release)
+        monkeypatch.setattr(job_module, "pipeline_hooks", lambda settings, engine=None: PipelineHooks(llm=model))
+        return model
     return install
 
 
@@ -68,6 +76,12 @@ def in_thread(ctx: WorkerContext, plan_id: int) -> tuple[threading.Thread, list[
     thread = threading.Thread(target=lambda: out.append(run_plan_job(ctx, plan_id)), daemon=True)
     thread.start()
     return thread, out
+
+
+def joined(thread: threading.Thread) -> None:
+    """Wait for the job's thread to end (the deadline only stops a hang)."""
+    thread.join(timeout=WAIT_S)
+    assert not thread.is_alive(), f"the job did not end within {WAIT_S:g} s"
 
 
 def test_progress_is_written_at_a_bounded_rate(jobs_api_sqlite: Api, ctx: WorkerContext, monkeypatch):
@@ -98,10 +112,13 @@ def test_progress_is_written_at_a_bounded_rate(jobs_api_sqlite: Api, ctx: Worker
 
 
 def test_a_plan_past_its_time_limit_fails(jobs_api_sqlite: Api, ctx: WorkerContext, slow_llm):
-    slow_llm(1.0)
-    ctx = with_settings(ctx, plan_overrun_seconds=0.2, heartbeat_timeout_seconds=30.0)
+    # The deadline is 0.05 + 1 s after the job starts; the model answers 1.1 s after it is
+    # asked, so later than that whatever the load, and the next checkpoint (assignment) stops
+    # the plan. The heartbeat's own deadline is 30 s later: it does not come into it.
+    slow_llm(1.1)
+    ctx = with_settings(ctx, plan_overrun_seconds=1.0, heartbeat_timeout_seconds=30.0)
     plan_id = submit(jobs_api_sqlite, table1(), {"time_limit_s": 0.05})
-    assert run_plan_job(ctx, plan_id) == "failed"  # stopped at the first checkpoint after 0.25 s
+    assert run_plan_job(ctx, plan_id) == "failed"  # stopped at the first checkpoint after the deadline
     row = lease.read(ctx.engine, plan_id)
     assert row["status"] == "failed" and row["result"] is None
     assert row["error"]["type"] == "urn:hvbta:problem:plan-time-limit" and row["error"]["status"] == 504
@@ -110,14 +127,22 @@ def test_a_plan_past_its_time_limit_fails(jobs_api_sqlite: Api, ctx: WorkerConte
 
 def test_a_pipeline_that_misses_its_checkpoints_is_failed_by_the_heartbeat(jobs_api_sqlite: Api, ctx: WorkerContext,
                                                                           slow_llm):
-    slow_llm(2.0)
-    ctx = with_settings(ctx, plan_overrun_seconds=0.05, heartbeat_seconds=0.1, heartbeat_timeout_seconds=0.3)
+    # Short heartbeats, but no race: the model answers only after the test has seen the
+    # heartbeat thread fail the row, however late the heartbeat comes on a loaded machine.
+    release = threading.Event()
+    model = slow_llm(release=release)
+    ctx = with_settings(ctx, plan_overrun_seconds=1.0, heartbeat_seconds=0.1, heartbeat_timeout_seconds=0.3)
     plan_id = submit(jobs_api_sqlite, table1(), {"time_limit_s": 0.05})
     thread, out = in_thread(ctx, plan_id)
-    row = wait_for("the heartbeat to fail the plan", lambda: (r := lease.read(ctx.engine, plan_id))["status"] == "failed" and r)
+    try:
+        wait_until(model.asked.is_set, what="the pipeline to ask the model")
+        row = wait_until(lambda: (r := lease.read(ctx.engine, plan_id))["status"] == "failed" and r,
+                         what="the heartbeat to fail the plan")
+    finally:
+        release.set()
     assert row["error"]["type"] == "urn:hvbta:problem:plan-time-limit"
     assert row["error"]["stage"] == "llm"  # failed while the model was still being waited for
-    thread.join(timeout=60)
+    joined(thread)
     assert out == ["lost"]  # when the pipeline came back, the job learnt its plan was over and wrote nothing
     assert lease.read(ctx.engine, plan_id)["error"] == row["error"]
 
@@ -125,10 +150,10 @@ def test_a_pipeline_that_misses_its_checkpoints_is_failed_by_the_heartbeat(jobs_
 def test_a_worker_that_lost_its_plan_stops_and_writes_nothing(jobs_api_sqlite: Api, ctx: WorkerContext):
     plan_id = submit(jobs_api_sqlite, stuck_site(), {"time_limit_s": 30, "schedule": "rounds"})
     thread, out = in_thread(ctx, plan_id)
-    wait_for("the plan to run", lambda: lease.read(ctx.engine, plan_id)["stage"] == "paths")
+    wait_until(lambda: lease.read(ctx.engine, plan_id)["stage"] == "paths", what="the plan to run")
     with ctx.engine.begin() as conn:  # as if a sweep had given it to another worker after a stall
         conn.execute(update(lease.T).where(lease.T.c.id == plan_id).values(worker_id="other-worker"))
-    thread.join(timeout=10)
+    joined(thread)
     assert out == ["lost"]
     row = lease.read(ctx.engine, plan_id)
     assert row["status"] == "running" and row["worker_id"] == "other-worker" and row["result"] is None
@@ -138,9 +163,9 @@ def test_shutdown_hands_the_plan_back_or_lets_it_finish(jobs_api_sqlite: Api, ct
     stuck = submit(jobs_api_sqlite, stuck_site(), {"time_limit_s": 30, "schedule": "rounds"})
     before = ctx.queue.pending_ids()
     thread, out = in_thread(ctx, stuck)
-    wait_for("the plan to run", lambda: lease.read(ctx.engine, stuck)["stage"] == "paths")
+    wait_until(lambda: lease.read(ctx.engine, stuck)["stage"] == "paths", what="the plan to run")
     ctx.shutdown.begin(0.0)
-    thread.join(timeout=10)
+    joined(thread)
     assert out == ["handed back (queued)"]
     row = lease.read(ctx.engine, stuck)
     assert row["status"] == "queued" and row["attempts"] == 0 and row["worker_id"] is None
@@ -151,9 +176,9 @@ def test_shutdown_hands_the_plan_back_or_lets_it_finish(jobs_api_sqlite: Api, ct
     calm.shutdown = job_module.Shutdown()
     short = submit(jobs_api_sqlite, stuck_site(), {"time_limit_s": 1.0, "fallback_to_ecbs": False, "schedule": "rounds"})
     thread, out = in_thread(calm, short)
-    wait_for("the plan to run", lambda: lease.read(ctx.engine, short)["stage"] == "paths")
-    calm.shutdown.begin(30.0)  # a graceful stop with time to spare: the plan ends on its own (at its time limit)
-    thread.join(timeout=30)
+    wait_until(lambda: lease.read(ctx.engine, short)["stage"] == "paths", what="the plan to run")
+    calm.shutdown.begin(WAIT_S)  # a graceful stop with time to spare: the plan ends on its own (at its time limit)
+    joined(thread)
     assert out == ["failed"]
     row = lease.read(ctx.engine, short)
     assert row["status"] == "failed" and row["error"]["kind"] == "timeout" and row["attempts"] == 1

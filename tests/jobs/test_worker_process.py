@@ -16,7 +16,8 @@ from app.engine.scenarios import generate
 from app.jobs import lease
 from app.jobs.queue import make_queue
 from tests.api.harness import Api
-from tests.jobs.conftest import process_env, stuck_site, table1, wait_for
+from tests.conftest import WAIT_S, wait_until
+from tests.jobs.conftest import process_env, stuck_site, table1
 from tests.jobs.test_job import submit
 
 FINAL = ("succeeded", "failed", "cancelled")
@@ -37,8 +38,8 @@ def test_a_plan_whose_worker_is_killed_is_completed_once_by_another(jobs_api_sql
     others = [submit(api, table1()) for _ in range(2)]
     env = process_env(api)
     first = worker_process(env)
-    running = wait_for("the long plan to be well under way",
-                       lambda: (r := row(api, long_plan))["stage"] in ("assignment", "paths") and r, timeout=90)
+    running = wait_until(lambda: (r := row(api, long_plan))["stage"] in ("assignment", "paths") and r,
+                         what="the long plan to be well under way", timeout=90)
     first.signal(signal.SIGKILL)  # the whole process, at once: nothing of it runs any more
     first.wait(10)
     killed_at = row(api, long_plan)
@@ -48,7 +49,7 @@ def test_a_plan_whose_worker_is_killed_is_completed_once_by_another(jobs_api_sql
 
     second = worker_process(env)
     for plan_id in [long_plan, *others]:
-        wait_for(f"plan {plan_id} to end", lambda: row(api, plan_id)["status"] in FINAL, timeout=120, every=0.1)
+        wait_until(lambda plan_id=plan_id: row(api, plan_id)["status"] in FINAL, what=f"plan {plan_id} to end", timeout=120, every=0.1)
     done = row(api, long_plan)
     assert done["status"] == "succeeded" and done["attempts"] == 2
     assert done["worker_id"] != running["worker_id"] and done["result"]["metrics"]["validation"]["valid"]
@@ -62,7 +63,7 @@ def test_a_plan_whose_worker_is_killed_is_completed_once_by_another(jobs_api_sql
     assert not set(queue.pending_ids()) & {long_plan, *others}
     queue.close()
     second.signal(signal.SIGTERM)
-    assert second.wait(30) == 0
+    assert second.wait(WAIT_S) == 0
 
 
 @pytest.mark.slow
@@ -76,16 +77,19 @@ def test_a_stopped_worker_hands_its_plan_back_or_finishes_it(jobs_api_sqlite: Ap
     api = jobs_api_sqlite
     plan_id = submit(api, stuck_site(), {"time_limit_s": time_limit, "fallback_to_ecbs": False, "schedule": "rounds"})
     proc = worker_process(process_env(api, HVBTA_SHUTDOWN_GRACE_SECONDS=str(grace)))
-    wait_for("the plan to run", lambda: row(api, plan_id)["stage"] == "paths", timeout=60)
+    wait_until(lambda: row(api, plan_id)["stage"] == "paths", what="the plan to run")
     sent = time.monotonic()
     proc.signal(signum)
-    assert proc.wait(30) == 0
+    assert proc.wait(WAIT_S) == 0
     took = time.monotonic() - sent
     done = row(api, plan_id)
-    assert done["status"] == outcome, proc.text()
+    assert done["status"] == outcome, proc.text()  # "queued": handed back before the plan could end on its own
     if outcome == "queued":
         assert done["attempts"] == 0 and done["worker_id"] is None  # a clean hand-back is not an attempt
-        assert took < min(grace, time_limit) + 5
+        if signum == signal.SIGINT:
+            assert took < grace  # at once: it did not wait for the grace
+        else:
+            assert took >= grace  # the grace ran out first
         queue = make_queue(api.settings)
         assert plan_id in queue.pending_ids()  # back on the queue for the next worker
         queue.close()
@@ -98,13 +102,13 @@ def test_a_stopped_worker_hands_its_plan_back_or_finishes_it(jobs_api_sqlite: Ap
 def test_concurrency_runs_several_worker_processes(jobs_api_sqlite: Api, worker_process):
     api = jobs_api_sqlite
     proc = worker_process(process_env(api), "--concurrency", "2")
-    wait_for("both workers to start", lambda: proc.text().count("taking plans from") == 2, timeout=60)
+    wait_until(lambda: proc.text().count("taking plans from") == 2, what="both workers to start")
     plans = [submit(api, stuck_site(), {"time_limit_s": 1.0, "fallback_to_ecbs": False, "schedule": "rounds"}) for _ in range(2)]
     for plan_id in plans:
-        wait_for(f"plan {plan_id} to end", lambda: row(api, plan_id)["status"] in FINAL, timeout=60)
+        wait_until(lambda plan_id=plan_id: row(api, plan_id)["status"] in FINAL, what=f"plan {plan_id} to end")
     assert len({row(api, i)["worker_id"] for i in plans}) == 2  # one plan each, at the same time
     proc.signal(signal.SIGTERM)
-    assert proc.wait(30) == 0
+    assert proc.wait(WAIT_S) == 0
     assert proc.text().count("stopped") >= 2
 
 
