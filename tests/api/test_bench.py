@@ -33,29 +33,33 @@ def test_bench_api_smoke_on_sqlite():
     assert all(g > 5 for g in stalls) and stalls == sorted(stalls, reverse=True)
 
 
-def test_machine_stalls_sees_a_pause_of_this_process():
-    import threading
-    import time
+def test_machine_stalls_reports_each_pause_over_the_threshold_longest_first(monkeypatch):
+    """What the ``machine:`` line reports, on a scripted clock: every gap between two looks
+    at the clock longer than ``over_ms`` (a gap of exactly ``over_ms`` is not one), in ms,
+    longest first, for looks until ``seconds`` have passed. The clock ticks in 1/1024 s, so
+    every figure is exact."""
+    from types import SimpleNamespace
 
-    from app.bench.api import machine_stalls
+    import app.bench.api as bench_api
 
-    def hog() -> None:  # holds the GIL in long slices: the busy loop is kept off for ~20 ms at a time
-        import sys
+    tick = 1 / 1024  # 0.9765625 ms
+    at = [0, 0, 1, 10, 11, 19, 20, 52, 1500, 2047, 2049]  # ticks after the start; the loop runs to 2048
+    looks = iter(100.0 + k * tick for k in at)
+    monkeypatch.setattr(bench_api, "time", SimpleNamespace(perf_counter=lambda: next(looks)))
+    stalls = bench_api.machine_stalls(seconds=2.0, over_ms=8 * tick * 1000)  # 7.8125 ms: 8 ticks
+    # gaps of 9 (counted), 8 (the threshold itself: not), 32, 1448 and 547 ticks; 1 and 2 are short
+    assert stalls == [1448 * tick * 1000, 547 * tick * 1000, 32 * tick * 1000, 9 * tick * 1000]
+    assert next(looks, None) is None  # the look past the end was the last one
 
-        old = sys.getswitchinterval()
-        sys.setswitchinterval(0.02)
-        try:
-            end = time.perf_counter() + 0.5
-            while time.perf_counter() < end:
-                pass
-        finally:
-            sys.setswitchinterval(old)
 
-    thread = threading.Thread(target=hog)
-    thread.start()
-    stalls = machine_stalls(seconds=0.6, over_ms=5.0)
-    thread.join()
-    assert stalls and stalls[0] >= 10
+def test_machine_stalls_of_a_clock_that_never_pauses_is_empty(monkeypatch):
+    from types import SimpleNamespace
+
+    import app.bench.api as bench_api
+
+    clock = iter([k / 1000 for k in range(2002)])  # a look every millisecond
+    monkeypatch.setattr(bench_api, "time", SimpleNamespace(perf_counter=lambda: next(clock)))
+    assert bench_api.machine_stalls(seconds=2.0, over_ms=5.0) == []
 
 
 @pytest.mark.parametrize(("args", "needle"), [(["--requests", "5"], "--requests"), (["--backend", "mysql"], "--backend"),
