@@ -1,51 +1,138 @@
-"""docker-compose.yml: redis, a scalable worker, the viewer; the worker's healthcheck for real."""
+"""docker-compose.yml, read as Compose reads it: the services, their health, settings and command
+lines (parsed by the real CLI); the worker's command and healthcheck run for real."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import pytest
 import yaml
 
 from app.config import Settings
 from app.jobs.healthcheck import check
-from tests.conftest import ROOT
-from tests.jobs.conftest import FAST_ENV, wait_for
+from tests.conftest import ROOT, wait_until
+from tests.jobs.conftest import FAST_ENV
 
 
 def compose() -> dict:
-    return yaml.safe_load((ROOT / "docker-compose.yml").read_text())
+    """docker-compose.yml as Compose reads it: anchors merged, ``${NAME:-default}`` at its default."""
+    text = re.sub(r"\$\{(\w+):-([^}]*)\}", lambda m: m.group(2), (ROOT / "docker-compose.yml").read_text())
+    assert "${" not in text, "a variable without a default"
+    return yaml.safe_load(text)
 
 
-def test_compose_has_redis_a_scalable_worker_and_a_viewer():
+APP_SERVICES = ("migrate", "api", "worker", "viewer")  # the services of our image (the others are stock images)
+
+
+def cli(argv: list[str]) -> tuple[str, dict]:
+    """The subcommand and its parsed options of an ``hvbta …`` command line, parsed by the real CLI
+    (a usage error raises): ``("serve", {"plan_workers": 0, …})``."""
+    import click
+
+    from app.cli import main
+
+    assert argv[0] == "hvbta", argv  # the console script of pyproject.toml (``hvbta = "app.cli:main"``)
+    ctx = click.Context(main, info_name="hvbta")  # the group itself takes no options here
+    name, command, rest = main.resolve_command(ctx, list(argv[1:]))
+    assert isinstance(command, click.Command) and name is not None
+    with command.make_context(name, rest, parent=ctx) as sub:
+        return name, sub.params
+
+
+def published(ports: list[str]) -> list[tuple[str, int, int]]:
+    """``(host address, host port, container port)`` of Compose's short port syntax."""
+    out = []
+    for entry in ports:
+        parts = str(entry).split(":")
+        address, host_port, container_port = ([""] * (3 - len(parts)) + parts)
+        out.append((address, int(host_port), int(container_port)))
+    return out
+
+
+def settings_of(service: dict) -> Settings:
+    """The service's ``HVBTA_*`` environment as Settings (raises on a wrong value)."""
+    env = service.get("environment", {})
+    return Settings(_env_file=None, **{k.removeprefix("HVBTA_").lower(): v for k, v in env.items() if k.startswith("HVBTA_")})
+
+
+def test_every_service_is_there_and_each_long_running_one_checks_its_health():
+    doc = compose()
+    services = doc["services"]
+    assert set(services) >= {"postgres", "redis", *APP_SERVICES}
+    for name, service in services.items():
+        if service.get("restart") == "no":  # a one-shot job (migrate): no health, others wait for it to succeed
+            assert "healthcheck" not in service, name
+            continue
+        test = service["healthcheck"]["test"]
+        assert test[0] == "CMD" and len(test) > 1, (name, test)
+        assert service["restart"] == "unless-stopped", name
+    for name, service in services.items():  # whatever a service waits for can be waited for
+        for other, wait in service.get("depends_on", {}).items():
+            assert other in services, (name, other)
+            if wait["condition"] == "service_healthy":
+                assert "healthcheck" in services[other], (name, other)
+            else:
+                assert wait["condition"] == "service_completed_successfully" and services[other]["restart"] == "no"
+    used = {v.split(":")[0] for s in services.values() for v in s.get("volumes", []) if not v.startswith((".", "/"))}
+    assert used == set(doc["volumes"])  # every named volume declared, and no declared one unused
+
+
+def test_the_app_services_run_one_image_with_valid_settings_on_the_compose_servers():
     services = compose()["services"]
-    assert set(services) >= {"postgres", "redis", "migrate", "api", "worker", "viewer"}
-    assert services["redis"]["healthcheck"]["test"] == ["CMD", "redis-cli", "ping"]
-    worker = services["worker"]
-    assert worker["command"] == ["hvbta", "worker"]
-    assert "container_name" not in worker and "ports" not in worker  # so --scale worker=N works
-    assert worker["depends_on"] == {"postgres": {"condition": "service_healthy"}, "redis": {"condition": "service_healthy"},
-                                    "migrate": {"condition": "service_completed_successfully"}}
+    pg = services["postgres"]["environment"]
+    for name in APP_SERVICES:
+        service = services[name]
+        assert service["image"] == "hvbta:latest" and service["build"] == ".", name  # one image for all
+        settings = settings_of(service)
+        url = urlsplit(settings.database_url)
+        assert (url.hostname, url.port, url.path.lstrip("/")) == ("postgres", 5432, pg["POSTGRES_DB"]), name
+        assert (url.username, url.password) == (pg["POSTGRES_USER"], pg["POSTGRES_PASSWORD"]), name
+        assert urlsplit(settings.queue_url).hostname == "redis", name  # the queue is the redis service
+        assert settings.log_format == "json"  # one object per line for the log collector
+        needs = service["depends_on"]
+        assert needs["postgres"] == {"condition": "service_healthy"}, name
+        if name != "migrate":  # the schema is there before anything uses it
+            assert needs["migrate"] == {"condition": "service_completed_successfully"}, name
+    assert services["worker"]["depends_on"]["redis"] == {"condition": "service_healthy"}  # it takes plans from the queue
+
+
+def test_the_command_lines_are_the_cli_s_and_split_the_work():
+    services = compose()["services"]
+    commands = {name: cli(services[name]["command"]) for name in APP_SERVICES}
+    assert commands["migrate"][0] == "migrate"
+    assert commands["worker"][0] == "worker"
+    assert commands["viewer"][0] == "viewer"
+    name, serve = commands["api"]
+    # the API alone: plan workers, the viewer and migrations are services of their own
+    assert name == "serve" and serve["plan_workers"] == 0 and serve["viewer"] is False and serve["auto_migrate"] is False
+
+
+def test_the_ports_and_healthchecks_match_the_settings_of_each_service():
+    services = compose()["services"]
+    api, viewer, worker = services["api"], services["viewer"], services["worker"]
+    api_settings, viewer_settings = settings_of(api), settings_of(viewer)
+    assert api_settings.host == "0.0.0.0" and published(api["ports"]) == [("", api_settings.port, api_settings.port)]
+    assert api["healthcheck"]["test"][1:3] == ["python", "-m"]
+    assert importlib.util.find_spec(api["healthcheck"]["test"][3]) is not None  # app.api.healthcheck
+    # the viewer has no authentication: it listens on the container's addresses, published on the host's loopback
+    assert viewer_settings.viewer_host == "0.0.0.0"
+    assert published(viewer["ports"]) == [("127.0.0.1", viewer_settings.viewer_port, viewer_settings.viewer_port)]
+    probe = viewer["healthcheck"]["test"]
+    assert probe[1:3] == ["python", "-c"] and f"('127.0.0.1', {viewer_settings.viewer_port})" in probe[3]
+    compile(probe[3], "viewer healthcheck", "exec")
     assert worker["healthcheck"]["test"] == ["CMD", "python", "-m", "app.jobs.healthcheck"]
-    grace = float(worker["environment"]["HVBTA_SHUTDOWN_GRACE_SECONDS"])
-    assert float(worker["stop_grace_period"].rstrip("s")) >= grace + 5  # time to finish or hand back
-    for name in ("migrate", "api", "worker", "viewer"):
-        env = services[name]["environment"]
-        assert env["HVBTA_QUEUE_URL"] == "redis://redis:6379/0" and "@postgres:5432/hvbta" in env["HVBTA_DATABASE_URL"]
-        assert services[name]["image"] == "hvbta:latest" and services[name]["build"] == "."  # one image for all
-        Settings(**{k.removeprefix("HVBTA_").lower(): v for k, v in env.items()})  # every value is valid
-    assert services["api"]["command"] == ["hvbta", "serve", "--no-migrate", "--plan-workers", "0", "--no-viewer"]
-    viewer = services["viewer"]
-    assert viewer["command"] == ["hvbta", "viewer"] and "profiles" not in viewer
-    assert viewer["environment"]["HVBTA_VIEWER_HOST"] == "0.0.0.0" and viewer["ports"] == ["127.0.0.1:8080:8080"]
-    assert viewer["depends_on"] == {"postgres": {"condition": "service_healthy"},
-                                    "migrate": {"condition": "service_completed_successfully"}}
-    assert set(compose()["volumes"]) == {"postgres-data", "redis-data"}
+    # workers scale: no fixed name, no port; a stop leaves time to finish or hand back a plan
+    assert "container_name" not in worker and "ports" not in worker
+    grace = settings_of(worker).shutdown_grace_seconds
+    assert float(worker["stop_grace_period"].rstrip("s")) >= grace + 5
 
 
 def test_the_healthcheck_follows_the_health_file(tmp_path: Path):
@@ -74,9 +161,9 @@ def test_the_compose_worker_command_and_healthcheck_work(tmp_path: Path, module_
     command = [sys.executable, "-m", "app.cli", *service["command"][1:]]
     proc = subprocess.Popen(command, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        wait_for("the worker to be healthy",
-                 lambda: proc.poll() is not None or subprocess.run(health, env=env, capture_output=True,
-                                                                   timeout=30).returncode == 0, timeout=60, every=0.3)
+        wait_until(lambda: proc.poll() is not None
+                   or subprocess.run(health, env=env, capture_output=True, timeout=30).returncode == 0,
+                   what="the worker to be healthy", every=0.3)
         assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
         proc.send_signal(signal.SIGTERM)  # docker stop
         assert proc.wait(timeout=30) == 0
