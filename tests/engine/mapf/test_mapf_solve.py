@@ -173,10 +173,9 @@ def test_two_agents_with_the_same_goal_is_a_clear_error():
 def test_unreachable_goal_is_reported_with_agent_and_cell():
     # a wall at x = 2 splits the grid
     grid = Grid(5, 3, [(2, y) for y in range(3)])
-    t0 = time.perf_counter()
     result = solve(grid, [(0, 0), (0, 2)], [(1, 1), (4, 1)], names=["A", "B"], time_limit_s=60)
-    assert time.perf_counter() - t0 < 30  # reported at once, not after the time limit
     assert result.status == "infeasible"
+    assert result.stopped_by is None and "nodes_expanded" not in result.stats  # found before any search, no limit hit
     assert result.agent == 1 and result.cell == (4, 1)
     assert "agent 1 (B)" in result.message and "[4, 1]" in result.message and "separate regions" in result.message
     assert result.to_json()["agent"] == "B"
