@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from playwright.sync_api import expect
 
 from app.apikeys import create_key
 from app.db import create_db_engine, session_scope
@@ -61,15 +62,31 @@ def changed_share(a: np.ndarray, b: np.ndarray) -> float:
 
 
 WAIT_S = 120.0  # software WebGL on a loaded machine: conditions come late, but they come
-WAIT_MS = int(WAIT_S * 1000)
+WAIT_MS = int(WAIT_S * 1000)  # the deadline of every Playwright action, wait and expectation (it only stops a hang)
+SETTLE_FRAMES = 10  # a picture is settled when it is the same after the browser has drawn this many frames
+
+
+def new_context(browser, **options: Any):
+    """A browser context whose every action, navigation and wait has the generous deadline."""
+    context = browser.new_context(**options)
+    context.set_default_timeout(WAIT_MS)
+    context.set_default_navigation_timeout(WAIT_MS)
+    return context
+
+
+def frames(page, n: int) -> None:
+    """Return once the browser has drawn ``n`` more animation frames (its own pace: slower under load)."""
+    page.evaluate("() => { window.__hvbtaFrames = 0; }")
+    page.wait_for_function(f"() => ++window.__hvbtaFrames >= {n}", polling="raf")
 
 
 def settled(page, *, timeout: float = WAIT_S) -> np.ndarray:
-    """A screenshot once the canvas shows something and two screenshots in a row agree (labels render late)."""
+    """A screenshot once the canvas shows something and stays the same over ``SETTLE_FRAMES``
+    frames of the browser (labels render late)."""
     deadline = time.monotonic() + timeout
     last = pixels(page.screenshot())
     while time.monotonic() < deadline:
-        page.wait_for_timeout(500)  # the browser's own clock between two looks; the condition decides
+        frames(page, SETTLE_FRAMES)
         now = pixels(page.screenshot())
         if not_blank(now) and changed_share(last, now) < 0.0005:
             return now
@@ -84,7 +101,7 @@ def changed_from(page, before: np.ndarray, *, share: float = 0.002, timeout: flo
         now = pixels(page.screenshot())
         if not_blank(now) and changed_share(before, now) > share:
             return now
-        page.wait_for_timeout(200)
+        frames(page, 2)
     raise AssertionError("the picture did not change")
 
 
@@ -94,9 +111,9 @@ def close_notices(page) -> None:
         buttons.nth(k).click()
 
 
-def time_step(page) -> str:
+def time_step(page):
     """The number box beside the time-step slider (the panel's only text input)."""
-    return page.locator("input[type=text]").first.input_value()
+    return page.locator("input[type=text]").first
 
 
 WRITE_DOCS = os.environ.get("HVBTA_DOCS_SCREENSHOTS") in ("1", "yes", "true")
@@ -119,7 +136,7 @@ class ViewerProcess:
         self.lines: queue.Queue[str] = queue.Queue()
         self.log: list[str] = []
         threading.Thread(target=self._read, daemon=True).start()
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + WAIT_S
         self.url = ""
         while not self.url:
             try:
@@ -162,56 +179,57 @@ def viewer_link(database_url: str, viewer_url: str, role: str = "admin") -> str:
 
 def test_the_viewer_renders_plays_offers_new_plans_and_keeps_tabs_apart(browser, seeded_db, table1):
     viewer = ViewerProcess(seeded_db.url)
-    context = browser.new_context(viewport=VIEWPORT)
+    context = new_context(browser, viewport=VIEWPORT)
     try:
         host = viewer.url.rstrip("/").split("//")[1]
         foreign: list[str] = []
         context.on("request", lambda r: None if r.url.startswith(("data:", "blob:")) or host in r.url else foreign.append(r.url))
         page = context.new_page()
         page.goto(viewer.url)  # not from the dashboard: no sites, a sign-in page
-        page.get_by_role("heading", name="Open the viewer from the dashboard").wait_for(timeout=WAIT_MS)
+        page.get_by_role("heading", name="Open the viewer from the dashboard").wait_for()
         page.goto(viewer_link(seeded_db.url, viewer.url))
-        assert page.url == viewer.url  # the token left the address bar
-        page.wait_for_selector("canvas", timeout=WAIT_MS)
-        page.get_by_text(f"plan #{seeded_db.plan_id}", exact=False).first.wait_for(timeout=WAIT_MS)
+        expect(page).to_have_url(viewer.url, timeout=WAIT_MS)  # the token left the address bar
+        page.wait_for_selector("canvas")
+        page.get_by_text(f"plan #{seeded_db.plan_id}", exact=False).first.wait_for()
         close_notices(page)
         still = settled(page)
 
         page.get_by_role("button", name="Play").click()
-        page.get_by_role("button", name="Pause").wait_for(timeout=WAIT_MS)
+        page.get_by_role("button", name="Pause").wait_for()
         changed_from(page, still)  # the robots move
 
-        page.get_by_role("button", name="Play").wait_for(timeout=WAIT_MS)  # played to the end, stopped there
-        assert time_step(page) == "17"  # Table I's plan: the last task ends at step 17
+        page.get_by_role("button", name="Play").wait_for()  # played to the end, stopped there
+        expect(time_step(page)).to_have_value("17", timeout=WAIT_MS)  # Table I's plan: the last task ends at step 17
         other = context.new_page()  # a second tab of the same browser (signed in): its own GUI and clock
         other.goto(viewer.url)
-        other.get_by_role("button", name="Play").wait_for(timeout=WAIT_MS)
-        assert time_step(other) == "0" and time_step(page) == "17"
+        other.get_by_role("button", name="Play").wait_for()
+        expect(time_step(other)).to_have_value("0", timeout=WAIT_MS)
+        expect(time_step(page)).to_have_value("17", timeout=WAIT_MS)
         other.close()  # software rendering of two tabs halves the CPU of each
 
         ended = settled(page)
         page.get_by_label("Robot", exact=True).click()
         page.get_by_role("option", name="A", exact=True).click()
-        page.get_by_text("Robot A", exact=False).first.wait_for(timeout=WAIT_MS)
+        page.get_by_text("Robot A", exact=False).first.wait_for()
         selected = changed_from(page, ended)  # the halo, A's path thick and its task outlined
 
         page.locator("label", has_text="Space-time").click()
         page.get_by_role("button", name="Play").click()  # from the end: starts again at 0
         changed_from(page, selected, share=0.01)  # paths and robots rose, the camera stood back
-        page.get_by_role("button", name="Play").wait_for(timeout=WAIT_MS)  # at the end again
+        page.get_by_role("button", name="Play").wait_for()  # at the end again
 
         new_plan = add_plan(seeded_db.url, seeded_db.site_id, result=table1[1])
         offer = page.get_by_role("button", name=f"Show plan #{new_plan}")
-        offer.wait_for(timeout=WAIT_MS)  # offered, not jumped to: "Follow new plans" is off
+        offer.wait_for()  # offered, not jumped to: "Follow new plans" is off
         offer.click()
-        page.get_by_text(f"plan #{new_plan}", exact=False).first.wait_for(timeout=WAIT_MS)
-        offer.wait_for(state="hidden", timeout=WAIT_MS)
+        page.get_by_text(f"plan #{new_plan}", exact=False).first.wait_for()
+        offer.wait_for(state="hidden")
         page.locator("label", has_text="Follow new plans").click()  # on: the next plan is shown at once
         broken = json.loads(json.dumps(table1[1]))
         broken["paths"]["ghost"] = [[0, 0, 0]]  # a stored result that does not fit its snapshot
         add_plan(seeded_db.url, seeded_db.site_id, result=broken)
-        page.get_by_text("result.paths.ghost: robot 'ghost' is not in the snapshot").wait_for(timeout=WAIT_MS)
-        assert page.get_by_role("button", name="Play").count() == 1  # the last good plan stays drawn
+        page.get_by_text("result.paths.ghost: robot 'ghost' is not in the snapshot").wait_for()
+        expect(page.get_by_role("button", name="Play")).to_have_count(1, timeout=WAIT_MS)  # the last good plan stays drawn
         assert foreign == [], foreign
     finally:
         context.close()
@@ -223,7 +241,7 @@ def test_the_viewer_renders_plays_offers_new_plans_and_keeps_tabs_apart(browser,
 def test_the_replay_opens_offline_from_a_file_and_animates(browser, table1, tmp_path: Path):
     path = tmp_path / "replay.html"
     path.write_text(replay_html(*table1, plan="plan #1"), encoding="utf-8")
-    context = browser.new_context(viewport=VIEWPORT)
+    context = new_context(browser, viewport=VIEWPORT)
     refused: list[str] = []
 
     def only_files(route) -> None:
@@ -238,13 +256,16 @@ def test_the_replay_opens_offline_from_a_file_and_animates(browser, table1, tmp_
         context.route("**/*", only_files)
         page = context.new_page()
         page.goto(path.as_uri())
-        assert page.title() == "Replay · table-1 · plan #1"
-        page.get_by_role("heading", name="table-1 · plan #1 — 17 steps").wait_for(timeout=WAIT_MS)
-        page.wait_for_selector("canvas", timeout=WAIT_MS)
+        expect(page).to_have_title("Replay · table-1 · plan #1", timeout=WAIT_MS)
+        page.get_by_role("heading", name="table-1 · plan #1 — 17 steps").wait_for()
+        page.wait_for_selector("canvas")
         close_notices(page)
-        page.locator("svg.tabler-icon-player-pause-filled").click(timeout=WAIT_MS)  # it plays on open: pause it
+        pause, play = page.locator("svg.tabler-icon-player-pause-filled"), page.locator("svg.tabler-icon-player-play-filled")
+        pause.click()  # it plays on open (and loops): pause it
+        play.wait_for()  # paused: the bar offers Play
         paused = settled(page)
-        page.locator("svg.tabler-icon-player-play-filled").click(timeout=WAIT_MS)
+        play.click()
+        pause.wait_for()  # playing again
         changed_from(page, paused)  # it animates
         assert refused == [], refused
     finally:
@@ -256,16 +277,16 @@ def test_docs_screenshots(browser, tmp_path: Path):
     scenario = json.loads((ROOT / "app" / "engine" / "data" / "construction-30x60.json").read_text())
     db = seed(tmp_path / "hvbta.db", scenario)
     viewer = ViewerProcess(db.url)
-    context = browser.new_context(viewport={"width": 1400, "height": 860})
+    context = new_context(browser, viewport={"width": 1400, "height": 860})
     try:
         page = context.new_page()
         page.goto(viewer_link(db.url, viewer.url))
-        page.get_by_text(f"plan #{db.plan_id}", exact=False).first.wait_for(timeout=WAIT_MS)
+        page.get_by_text(f"plan #{db.plan_id}", exact=False).first.wait_for()
         page.get_by_role("textbox").first.fill("150")  # the time step
         page.get_by_role("textbox").first.press("Enter")
         page.get_by_label("Robot", exact=True).click()
-        page.get_by_role("option", name="crane-01", exact=True).click(timeout=WAIT_MS)
-        page.get_by_text("Robot crane-01", exact=False).first.wait_for(timeout=WAIT_MS)
+        page.get_by_role("option", name="crane-01", exact=True).click()
+        page.get_by_text("Robot crane-01", exact=False).first.wait_for()
         page.get_by_text("Legend").click()
         close_notices(page)
         settled(page)
@@ -282,12 +303,12 @@ def test_docs_screenshots(browser, tmp_path: Path):
     engine.dispose()
     path = tmp_path / "replay.html"
     path.write_text(replay_html(snapshot, result, plan=f"plan #{db.plan_id}"), encoding="utf-8")
-    context = browser.new_context(viewport={"width": 1400, "height": 860})
+    context = new_context(browser, viewport={"width": 1400, "height": 860})
     try:
         page = context.new_page()
         page.goto(path.as_uri())
-        page.wait_for_selector("canvas", timeout=WAIT_MS)
-        page.locator("svg.tabler-icon-player-pause-filled").click(timeout=WAIT_MS)
+        page.wait_for_selector("canvas")
+        page.locator("svg.tabler-icon-player-pause-filled").click()
         page.locator("input").first.fill("150")  # the bar's clock counts plan steps
         close_notices(page)
         settled(page)
