@@ -34,7 +34,7 @@ def test_obstacles_are_drawn_as_rectangles_one_revision_each(ui: Ui, server: Ser
     choose_mode(page, "Draw obstacles")
     drag(page, (3, 2), (6, 4))  # 4 × 3 cells
     page.locator(".meta", has_text="· 12 obstacles ·").wait_for()
-    after = server.get(base, key)
+    after = server.get(base + "?obstacles=cells", key)
     assert sorted(map(tuple, after["obstacles"])) == [(x, y) for x in range(3, 7) for y in range(2, 5)]
     assert after["revision"] == site["revision"] + 1 and len(patches) == 1
     assert "Cells 3, 2 to 6, 4: 12 obstacles added" in page.locator(".map-readout").inner_text()
@@ -54,13 +54,13 @@ def test_obstacles_are_drawn_as_rectangles_one_revision_each(ui: Ui, server: Ser
     page.keyboard.press("ArrowDown")
     page.keyboard.press("Enter")
     page.locator(".meta", has_text="· 13 obstacles ·").wait_for()
-    assert {(9, 0), (10, 0), (9, 1), (10, 1)} <= set(map(tuple, server.get(base, key)["obstacles"]))
+    assert {(9, 0), (10, 0), (9, 1), (10, 1)} <= set(map(tuple, server.get(base + "?obstacles=cells", key)["obstacles"]))
 
     # Over the robot: the API refuses, says why under the map, nothing changes.
     ui.expect(409, base)
     drag(page, (0, 0), (1, 1))
     page.locator(".map-errors").get_by_text("robot 'R1': start cell [0, 0] is an obstacle").wait_for()
-    assert len(server.get(base, key)["obstacles"]) == 13
+    assert server.get(base, key)["obstacle_count"] == 13
 
 
 def test_forms_keep_what_was_typed_and_errors_go_when_fixed(ui: Ui, server: Server):
@@ -154,7 +154,7 @@ def test_the_sites_list_has_counts_the_latest_plan_and_the_owner(ui: Ui, server:
     row = page.locator(f"tr[data-site='{site['id']}']")
     row.wait_for()
     cells = row.locator("td").all_inner_texts()
-    assert cells[:4] == ["26 × 23", "30", "60", str(len(site["obstacles"]))]
+    assert cells[:4] == ["26 × 23", "30", "60", str(site["obstacle_count"])]
     assert cells[4].startswith(f"Plan {plan['id']} succeeded") and cells[5] == "north crew"
     assert "none yet" in page.locator("tr", has=page.get_by_role("link", name="empty lot")).inner_text()
     assert "Revision" not in page.locator("table.sites thead").inner_text()
