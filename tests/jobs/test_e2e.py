@@ -45,8 +45,10 @@ def run_end_to_end(base: str, headers: dict[str, str]) -> dict[str, Any]:
                                headers={"Idempotency-Key": "e2e-1"})
         assert accepted.status_code == 202, accepted.text
         location = accepted.headers["location"]
-        seen = follow(client, accepted.json()["id"])
-        assert seen[0]["status"] in ("queued", "running") and seen[-1]["status"] == "succeeded"
+        seen = [event["status"] for event in follow(client, accepted.json()["id"])]
+        # the stream's first look may already find the plan done (a fast worker): the statuses only move forward
+        order = ["queued", "running", "succeeded"]
+        assert seen and seen[-1] == "succeeded" and seen == sorted(seen, key=order.index), seen
         plan = client.get(location).json()
         assert plan["status"] == "succeeded" and plan["attempts"] == 1
         result = plan["result"]
