@@ -401,9 +401,9 @@ def assign(scenario: Scenario, matrix: SuitabilityMatrix, options: AssignOptions
     elif (grid.width, grid.height) != (scenario.site.width, scenario.site.height):
         raise ValueError(f"grid: {grid.width}×{grid.height} is not the site's {scenario.site.width}×{scenario.site.height}")
     else:
-        for r in robots:
-            if r.status == "available" and grid.blocked[grid.cell_id(r.start)]:
-                raise ValueError(f"grid: the start {list(r.start)} of available robot '{r.name}' is blocked")
+        for robot in robots:
+            if robot.status == "available" and grid.blocked[grid.cell_id(robot.start)]:
+                raise ValueError(f"grid: the start {list(robot.start)} of available robot '{robot.name}' is blocked")
     t_start = time.perf_counter()
     seconds = {"candidates": 0.0, "voting": 0.0, "travel": 0.0}
     part = participants(scenario, matrix, grid)

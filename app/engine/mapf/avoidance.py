@@ -27,16 +27,17 @@ with an agent that moves ``u → v`` then.
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 DENSE_CAT_LIMIT = 64_000_000  # time steps × cells (bytes) up to which the counts are a flat byte table
 
 
-def sparse_counts(items=()) -> defaultdict:
+def sparse_counts(items: Iterable[tuple[int, int]] = ()) -> defaultdict[int, int]:
     """Counts of the occupied keys. A missing key reads 0 and is inserted (a C-speed lookup from
     then on, where a ``__missing__`` method would run Python code on every miss of the low
     level); :meth:`AvoidanceTable.avoiding` drops the zeros when they pile up."""
@@ -54,7 +55,7 @@ class ConflictAvoidance:
     """
 
     horizon: int
-    occ: bytes | bytearray | dict
+    occ: bytes | bytearray | dict[int, int]
     final: bytes | bytearray
     moves: dict[int, int] = field(default_factory=dict)
     goal_times: list[int] = field(default_factory=list)
@@ -79,7 +80,8 @@ class AvoidanceTable:
         self.horizon = 0
         self.capacity = 0  # time steps the dense buffer holds
         self.dense = self._wants_dense(0, 0)
-        self.counts: bytearray | defaultdict = bytearray() if self.dense else sparse_counts()
+        # a bytearray exactly when ``dense``: the branches test the type, which is the same test
+        self.counts: bytearray | defaultdict[int, int] = bytearray() if self.dense else sparse_counts()
         self.final = bytearray(size)
         self.moves: dict[int, int] = {}
         self.rebuilds = 0
@@ -131,8 +133,9 @@ class AvoidanceTable:
             if path is not None:
                 self._count_row(path, self.horizon, 1)
                 self._count_moves(self.move_keys[agent], 1)
-            if not self.dense and len(self.counts) > 4 * sum(self.length_count.values()) * self.horizon + 65536:
-                self.counts = sparse_counts((k, v) for k, v in self.counts.items() if v)
+            counts = self.counts
+            if not isinstance(counts, bytearray) and len(counts) > 4 * sum(self.length_count.values()) * self.horizon + 65536:
+                self.counts = sparse_counts((k, v) for k, v in counts.items() if v)
 
     # ------------------------------------------------------------------ internals
 
@@ -140,13 +143,14 @@ class AvoidanceTable:
         h, size = self.horizon, self.size
         if h == 0:
             return []
-        if self.dense:
-            col = np.frombuffer(self.counts, dtype=np.uint8)[goal: h * size: size]
-            return np.repeat(np.arange(h), col).tolist()
         counts = self.counts
+        if isinstance(counts, bytearray):
+            col = np.frombuffer(counts, dtype=np.uint8)[goal: h * size: size]
+            times: list[int] = np.repeat(np.arange(h), col).tolist()
+            return times
         return [t for t in range(h) for _ in range(counts[t * size + goal])]
 
-    def _padded(self, path: tuple[int, ...], horizon: int) -> np.ndarray:
+    def _padded(self, path: tuple[int, ...], horizon: int) -> npt.NDArray[np.int64]:
         n = len(path)
         row = np.empty(horizon, dtype=np.int64)
         row[:min(n, horizon)] = path[:horizon]
@@ -156,15 +160,15 @@ class AvoidanceTable:
     def _count_row(self, path: tuple[int, ...], horizon: int, sign: int) -> None:
         if horizon == 0:
             return
-        if self.dense:
-            view = np.frombuffer(self.counts, dtype=np.uint8)
+        counts = self.counts
+        if isinstance(counts, bytearray):
+            view = np.frombuffer(counts, dtype=np.uint8)
             keys = self._padded(path, horizon)
             if sign > 0:
                 view[keys] += 1
             else:
                 view[keys] -= 1
             return
-        counts = self.counts
         size = self.size
         last = len(path) - 1
         for t in range(horizon):
@@ -230,24 +234,24 @@ class AvoidanceTable:
         if new == old:
             return
         present = [b for b in range(self.n) if self.paths[b] is not None]
-        if new > self.capacity and self.dense:
+        counts = self.counts
+        if new > self.capacity and isinstance(counts, bytearray):
             cap = max(new, 2 * self.capacity, 8)
             if cap * self.size > DENSE_CAT_LIMIT:
                 cap = new
-            self.counts.extend(bytes((cap - self.capacity) * self.size))
+            counts.extend(bytes((cap - self.capacity) * self.size))
             self.capacity = cap
         lo, hi, sign = (old, new, 1) if new > old else (new, old, -1)
         if present and hi > lo:
             goals = np.asarray([self.goals[b] for b in present], dtype=np.int64)
             keys = (goals[:, None] + (np.arange(lo, hi, dtype=np.int64) * self.size)[None, :]).ravel()
-            if self.dense:
-                view = np.frombuffer(self.counts, dtype=np.uint8)
+            if isinstance(counts, bytearray):
+                view = np.frombuffer(counts, dtype=np.uint8)
                 if sign > 0:
                     view[keys] += 1
                 else:
                     view[keys] -= 1
             else:
-                counts = self.counts
                 for key in keys.tolist():
                     value = counts[key] + sign
                     if value:
@@ -296,9 +300,10 @@ class AvoidanceTable:
         occ = np.empty((len(present), h), dtype=np.int64)
         for k, a in enumerate(present):
             p = paths[a]
-            n = len(p)  # type: ignore[arg-type]
-            occ[k, :min(n, h)] = p[:h]  # type: ignore[index]
-            occ[k, n:] = p[-1]  # type: ignore[index]
+            assert p is not None
+            n = len(p)
+            occ[k, :min(n, h)] = p[:h]
+            occ[k, n:] = p[-1]
         keys = (occ + (np.arange(h, dtype=np.int64) * size)[None, :]).ravel()
         if self.dense:
             cap = h

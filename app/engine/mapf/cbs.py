@@ -59,14 +59,15 @@ from dataclasses import dataclass, fields
 from heapq import heappop, heappush
 from typing import Any
 
+from .avoidance import ConflictAvoidance
 from .conflicts import EDGE_CONFLICT, TARGET_CONFLICT, VERTEX_CONFLICT, Conflict
-from .constraints import EDGE, LENGTH_LE, NO_LIMIT, POSITIVE, RANGE, VERTEX, Constraint
+from .constraints import EDGE, LENGTH_LE, NO_LIMIT, POSITIVE, RANGE, VERTEX, Constraint, ConstraintTable
 from .corridor import corridor_conflict
 from .environment import Environment, SubEnvironment
 from .heuristics import vertex_cover, weighted_vertex_cover
 from .highlevel import ConflictSearch, Planned, RootPaths
 from .lowlevel import Budget, SearchStopped
-from .mdd import Mdd
+from .mdd import Mdd, MddConstraint
 from .selection import DEFAULT_RULE, RULES
 from .tree import (
     CARDINAL,
@@ -82,6 +83,8 @@ from .tree import (
 )
 
 HEURISTICS = ("none", "cg", "dg", "wdg")
+PairMemo = dict[tuple[str, int, int, frozenset[Constraint], frozenset[Constraint]], int]
+"""The WDG memo: ``(heuristic, a1, a2, a1's constraints, a2's constraints)`` → the pair's weight (-1: no joint solution)."""
 RECTANGLE_PRIORITY = {2: CARDINAL, 1: SEMI_CARDINAL, 0: NON_CARDINAL}
 
 
@@ -144,10 +147,10 @@ class CBS(ConflictSearch):
         options: CbsOptions | None = None,
         *,
         budget: Budget | None = None,
-        progress: Callable[[dict], None] | None = None,
+        progress: Callable[[dict[str, Any]], None] | None = None,
         node_limit: int | None = None,
         progress_every_s: float = 0.5,
-        memo: dict | None = None,
+        memo: PairMemo | None = None,
         root: RootPaths | None = None,
         incremental_cat: bool = True,
     ):
@@ -156,8 +159,8 @@ class CBS(ConflictSearch):
                          progress=progress, node_limit=node_limit, progress_every_s=progress_every_s, root=root,
                          incremental_cat=incremental_cat)
         self.rule = RULES[self.o.selection]
-        self.memo: dict = memo if memo is not None else {}
-        self.open: list = []
+        self.memo: PairMemo = memo if memo is not None else {}
+        self.open: list[tuple[int, int, int, int, Node]] = []  # (f, conflicting pairs, h, serial, node)
         self.lower = 0
         self.counts.update({"mdds_built": 0, "mdd_replans": 0, "pair_searches": 0, "pair_memo_hits": 0,
                             "dependency_checks": 0, "disjoint_splits": 0})
@@ -252,11 +255,12 @@ class CBS(ConflictSearch):
                 return a2
         return a1
 
-    def _replan(self, parent: Node, child: Node, agent: int, table, cat) -> Planned | None:
+    def _replan(self, parent: Node, child: Node, agent: int, table: ConstraintTable,
+                cat: ConflictAvoidance | None) -> Planned | None:
         """Inside the parent's MDD when the agent can keep its cost (``mdd_replan``), else the low level."""
         mdd = parent.mdds.get(agent) if self.o.mdd_replan else None
         spec = self._mdd_constraint(child.new, agent) if mdd is not None else None
-        if spec is not None:
+        if mdd is not None and spec is not None:
             t0 = time.perf_counter()
             out = self.env.replan_in_mdd(mdd, table, cat, **spec)
             self.seconds["mdd"] += time.perf_counter() - t0
@@ -308,7 +312,7 @@ class CBS(ConflictSearch):
         return out
 
     @staticmethod
-    def _mdd_constraint(new: tuple[Constraint, ...], agent: int) -> dict | None:
+    def _mdd_constraint(new: tuple[Constraint, ...], agent: int) -> MddConstraint | None:
         """How the child's constraints cut ``agent``'s MDD, or None when its cost must rise."""
         if len(new) > 1:  # a rectangle barrier: vertex constraints on one agent
             if all(c.kind == VERTEX and c.agent == agent for c in new):
@@ -349,9 +353,9 @@ class CBS(ConflictSearch):
         todo = [c for c in node.conflicts if c not in node.prio]
         if not todo:
             return
-        tables: dict[int, object] = {}
+        tables: dict[int, ConstraintTable] = {}
 
-        def table_of(a: int):
+        def table_of(a: int) -> ConstraintTable:
             if a not in tables:
                 tables[a] = self.env.table(a, constraints_for(node, a))
             return tables[a]
@@ -387,7 +391,8 @@ class CBS(ConflictSearch):
         node.conflicts = list(best.values())
         node.prio = {c: node.prio[c] for c in node.conflicts}
 
-    def _travel_time(self, agent, target, table, blocked=None, upper=NO_LIMIT):
+    def _travel_time(self, agent: int, target: int, table: ConstraintTable, blocked: tuple[int, int] | None = None,
+                     upper: int = NO_LIMIT) -> int:
         return self.env.travel_time(agent, target, table, blocked=blocked, upper=upper, budget=self.budget)
 
     def _choose(self, node: Node) -> Conflict:
@@ -448,6 +453,7 @@ class CBS(ConflictSearch):
         if not cardinal:
             self.counts["dependency_checks"] += 1
             cardinal = self.env.dependent(self._mdd(node, a1), self._mdd(node, a2))
+        w: int | None
         if not cardinal:
             w = 0
         elif self.o.heuristic == "dg":
@@ -484,6 +490,7 @@ class CBS(ConflictSearch):
         if out.status == "infeasible":
             return None
         if out.status == "solved":
+            assert out.cost is not None  # a solved outcome has its cost
             return max(1, out.cost - base_cost)
         if out.stopped_by != "node_limit":
             raise SearchStopped(out.stopped_by or "time_limit")

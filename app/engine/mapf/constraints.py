@@ -23,7 +23,7 @@ the low level tests membership of one int in a set.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -161,7 +161,7 @@ def applies_to(constraint: Constraint, agent: int) -> bool:
     return constraint.agent == agent or constraint.kind in EVERYONE
 
 
-def describe(constraint: Constraint, xy) -> str:
+def describe(constraint: Constraint, xy: Callable[[int], tuple[int, int]]) -> str:
     """Human-readable form, ``xy`` mapping a cell id to ``(x, y)``."""
     kind, a, v, u, t = constraint
     if kind == RANGE:

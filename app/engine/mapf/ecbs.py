@@ -42,6 +42,8 @@ class ECBS(ConflictSearch):
 
     algo = "ecbs"
 
+    w: float  # the focal weight, always set
+
     def __init__(
         self,
         env: Environment,
@@ -51,7 +53,7 @@ class ECBS(ConflictSearch):
         conflict_avoidance: bool = True,
         bypass: bool = True,
         budget: Budget | None = None,
-        progress: Callable[[dict], None] | None = None,
+        progress: Callable[[dict[str, Any]], None] | None = None,
         node_limit: int | None = None,
         progress_every_s: float = 0.5,
         root: RootPaths | None = None,
@@ -65,9 +67,9 @@ class ECBS(ConflictSearch):
         self.w = float(w)
         self.target_reasoning = target_reasoning
         self.rule = RULES["earliest"]
-        self.open: list = []  # (LB, serial, node)
-        self.focal: list = []  # (conflicts, g, serial, node)
-        self.waiting: list = []  # (g, serial, node): in OPEN, not yet in FOCAL
+        self.open: list[tuple[int, int, Node]] = []  # (LB, serial, node)
+        self.focal: list[tuple[int, int, int, Node]] = []  # (conflicts, g, serial, node)
+        self.waiting: list[tuple[int, int, Node]] = []  # (g, serial, node): in OPEN, not yet in FOCAL
         self.closed: set[int] = set()
         self.threshold = -1.0
         self.root_lb = 0

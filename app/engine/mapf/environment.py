@@ -18,15 +18,17 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from array import array
 from collections.abc import Iterable, Sequence
+from typing import Unpack
 
 import numpy as np
+import numpy.typing as npt
 
 from . import conflicts as _conflicts
 from .constraints import EVERYONE, NO_LIMIT, Constraint, ConstraintTable, build_table
 from .grid import Grid
 from .avoidance import AvoidanceTable, ConflictAvoidance
 from .lowlevel import Budget, earliest_arrival, landmark_reach, space_time_search
-from .mdd import Mdd, build_mdd, dependent, replan_in_mdd
+from .mdd import Mdd, MddConstraint, build_mdd, dependent, replan_in_mdd
 from .rectangle import rectangle_conflict
 
 UNREACHABLE_H = 1 << 30
@@ -69,7 +71,7 @@ class Environment(ABC):
 
     @abstractmethod
     def replan_in_mdd(self, mdd: Mdd, table: ConstraintTable, cat: ConflictAvoidance | None,
-                      **constraint) -> tuple[tuple[int, ...], int, Mdd] | None:
+                      **constraint: Unpack[MddConstraint]) -> tuple[tuple[int, ...], int, Mdd] | None:
         """The fewest-conflict path of ``mdd``'s cost obeying one more constraint (:func:`~.mdd.replan_in_mdd`)."""
 
     @abstractmethod
@@ -81,7 +83,8 @@ class Environment(ABC):
                     upper: int = NO_LIMIT, budget: Budget | None = None) -> int:
         """Earliest time ``agent`` can be on ``target`` under ``table`` (``NO_LIMIT`` if not by ``upper``)."""
 
-    def rectangle(self, paths: Sequence[Sequence[int]], a1: int, a2: int, cell: int, t: int, m1: Mdd, m2: Mdd):
+    def rectangle(self, paths: Sequence[Sequence[int]], a1: int, a2: int, cell: int, t: int, m1: Mdd,
+                  m2: Mdd) -> _conflicts.Conflict | None:
         """The rectangle conflict behind a vertex conflict (grids only; :mod:`.rectangle`), or None."""
         return None
 
@@ -101,7 +104,7 @@ class GraphEnvironment(Environment):
     """
 
     def __init__(self, neighbors: Sequence[Sequence[int]], starts: Sequence[int], goals: Sequence[int],
-                 distances: Sequence[Sequence[int]] | np.ndarray, holds: Sequence[int] | None = None):
+                 distances: Iterable[npt.ArrayLike], holds: Sequence[int] | None = None):
         self.size = len(neighbors)
         self.num_agents = len(starts)
         self.starts = [int(s) for s in starts]
@@ -147,7 +150,8 @@ class GraphEnvironment(Environment):
     def degree(self, vertex: int) -> int:
         return len(self.succ[vertex]) - 1
 
-    def travel_time(self, agent, target, table, *, blocked=None, upper=NO_LIMIT, budget=None):
+    def travel_time(self, agent: int, target: int, table: ConstraintTable, *, blocked: tuple[int, int] | None = None,
+                    upper: int = NO_LIMIT, budget: Budget | None = None) -> int:
         h_to = self.distances_to(target, blocked)
         start = self.starts[agent]
         if not (table.vertex or table.edge or table.forbid_from or table.must):  # nothing time-dependent: a shortest path
@@ -172,7 +176,8 @@ class GraphEnvironment(Environment):
     def dependent(self, m1: Mdd, m2: Mdd) -> bool:
         return dependent(m1, m2, self.succ)
 
-    def replan_in_mdd(self, mdd, table, cat, **constraint):
+    def replan_in_mdd(self, mdd: Mdd, table: ConstraintTable, cat: ConflictAvoidance | None,
+                      **constraint: Unpack[MddConstraint]) -> tuple[tuple[int, ...], int, Mdd] | None:
         return replan_in_mdd(mdd, self.succ, table, cat, **constraint)
 
 
@@ -200,7 +205,8 @@ class GridEnvironment(GraphEnvironment):
             self._to[key] = table
         return table
 
-    def rectangle(self, paths, a1, a2, cell, t, m1, m2):
+    def rectangle(self, paths: Sequence[Sequence[int]], a1: int, a2: int, cell: int, t: int, m1: Mdd,
+                  m2: Mdd) -> _conflicts.Conflict | None:
         return rectangle_conflict(self.grid.width, paths, a1, a2, cell, t, m1, m2)
 
     def xy_path(self, path: Sequence[int]) -> list[tuple[int, int]]:
@@ -239,14 +245,16 @@ class SubEnvironment(Environment):
     def degree(self, vertex: int) -> int:
         return self.parent.degree(vertex)
 
-    def travel_time(self, agent, target, table, *, blocked=None, upper=NO_LIMIT, budget=None):
+    def travel_time(self, agent: int, target: int, table: ConstraintTable, *, blocked: tuple[int, int] | None = None,
+                    upper: int = NO_LIMIT, budget: Budget | None = None) -> int:
         return self.parent.travel_time(self.agents[agent], target, table, blocked=blocked, upper=upper, budget=budget)
 
     def table(self, agent: int, constraints: Iterable[Constraint]) -> ConstraintTable:
         return build_table(self.size, agent, self.goals[agent], [*self.base, *constraints],
                            hold=self.holds[agent], start=self.starts[agent])
 
-    def search(self, agent, table, cat, w=None, *, budget=None, counter=None):
+    def search(self, agent: int, table: ConstraintTable, cat: ConflictAvoidance | None, w: float | None = None, *,
+               budget: Budget | None = None, counter: list[int] | None = None) -> tuple[tuple[int, ...], int, int] | None:
         return self.parent.search(self.agents[agent], table, cat, w, budget=budget, counter=counter)
 
     def mdd(self, agent: int, table: ConstraintTable, cost: int) -> Mdd:
@@ -255,8 +263,10 @@ class SubEnvironment(Environment):
     def dependent(self, m1: Mdd, m2: Mdd) -> bool:
         return self.parent.dependent(m1, m2)
 
-    def replan_in_mdd(self, mdd, table, cat, **constraint):
+    def replan_in_mdd(self, mdd: Mdd, table: ConstraintTable, cat: ConflictAvoidance | None,
+                      **constraint: Unpack[MddConstraint]) -> tuple[tuple[int, ...], int, Mdd] | None:
         return self.parent.replan_in_mdd(mdd, table, cat, **constraint)
 
-    def rectangle(self, paths, a1, a2, cell, t, m1, m2):
+    def rectangle(self, paths: Sequence[Sequence[int]], a1: int, a2: int, cell: int, t: int, m1: Mdd,
+                  m2: Mdd) -> _conflicts.Conflict | None:
         return self.parent.rectangle(paths, a1, a2, cell, t, m1, m2)

@@ -16,6 +16,8 @@ character index. ``.``, ``G`` and ``S`` are passable; every other character
 
 from __future__ import annotations
 
+from typing import Any, TypedDict
+
 PASSABLE = frozenset(".GS")
 
 
@@ -60,7 +62,18 @@ def parse_movingai_map(text: str) -> tuple[int, int, list[tuple[int, int]]]:
 Cell = tuple[int, int]
 
 
-def parse_movingai_scen(text: str, *, agents: int | None = None) -> list[dict]:
+class ScenAgent(TypedDict):
+    """One agent line of a ``.scen`` file (``line``: its line number)."""
+
+    map: str
+    width: int
+    height: int
+    start: Cell
+    goal: Cell
+    line: int
+
+
+def parse_movingai_scen(text: str, *, agents: int | None = None) -> list[ScenAgent]:
     """Parse a MovingAI ``.scen`` file into its first ``agents`` agent lines.
 
     Each line (after ``version 1``) has nine tab-separated fields: ``bucket map
@@ -71,7 +84,7 @@ def parse_movingai_scen(text: str, *, agents: int | None = None) -> list[dict]:
     if agents is not None and agents < 1:
         raise FormatError(f"scen: the number of agents must be at least 1, not {agents}")
     lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
-    out: list[dict] = []
+    out: list[ScenAgent] = []
     for number, raw in enumerate(lines, start=1):
         line = raw.strip()
         if not line or (number == 1 and line.lower().startswith("version")):
@@ -106,7 +119,18 @@ def _cell(value: object, where: str) -> Cell:
     return int(value[0]), int(value[1])
 
 
-def parse_libmrp_instance(data: object) -> dict:
+class LibmrpInstance(TypedDict):
+    """A validated libMultiRobotPlanning instance (:func:`parse_libmrp_instance`)."""
+
+    width: int
+    height: int
+    obstacles: list[Cell]
+    names: list[str]
+    starts: list[Cell]
+    goals: list[Cell]
+
+
+def parse_libmrp_instance(data: object) -> LibmrpInstance:
     """Validate a libMultiRobotPlanning instance (already parsed from YAML or JSON).
 
     Shape: ``{"map": {"dimensions": [W, H], "obstacles": [[x, y], …]},
@@ -133,7 +157,9 @@ def parse_libmrp_instance(data: object) -> dict:
     agents_raw = data.get("agents")
     if not isinstance(agents_raw, (list, tuple)) or not agents_raw:
         raise FormatError("agents: expected a non-empty list of {name, start, goal}")
-    names, starts, goals = [], [], []
+    names: list[str] = []
+    starts: list[Cell] = []
+    goals: list[Cell] = []
     for k, agent in enumerate(agents_raw):
         if not isinstance(agent, dict):
             raise FormatError(f"agents[{k}]: expected a mapping with name, start and goal")
@@ -171,14 +197,14 @@ def schedule_document(
     names: list[str],
     paths: list[list[Cell]],
     *,
-    statistics: dict | None = None,
-) -> dict:
+    statistics: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """The libMultiRobotPlanning output shape.
 
     ``{"statistics": {"cost", "makespan", …}, "schedule": {name: [{"x", "y", "t"}, …]}}``
     with one entry per time step from 0 to the agent's final arrival.
     """
-    stats = {"cost": 0, "makespan": 0}
+    stats: dict[str, Any] = {"cost": 0, "makespan": 0}
     costs = [len(p) - 1 for p in paths]
     if costs:
         stats = {"cost": sum(costs), "makespan": max(costs)}

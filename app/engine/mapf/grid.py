@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Iterable, Sequence
+from typing import Protocol
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -26,6 +27,17 @@ from scipy.sparse.csgraph import shortest_path
 UNREACHABLE = -1
 DISTANCE_CACHE_BYTES = 512 * 1024 * 1024
 BATCH_BYTES = 160 * 1024 * 1024  # float64 rows of one csgraph call
+
+
+class SiteLike(Protocol):
+    """What :meth:`Grid.from_site` reads (a :class:`~app.engine.profiles.SiteSpec`, for one)."""
+
+    @property
+    def width(self) -> int: ...
+    @property
+    def height(self) -> int: ...
+    @property
+    def obstacles(self) -> Iterable[tuple[int, int]]: ...
 
 
 class Grid:
@@ -45,7 +57,7 @@ class Grid:
         self._table_bytes = 0
 
     @classmethod
-    def from_site(cls, site) -> Grid:
+    def from_site(cls, site: SiteLike) -> Grid:
         """From anything with ``width``, ``height`` and ``obstacles`` (e.g. a SiteSpec)."""
         return cls(site.width, site.height, site.obstacles)
 
@@ -163,7 +175,7 @@ class Grid:
         :meth:`distances_to`), a sequence a new array ``(len(sources), size)``.
         """
         if np.isscalar(sources):
-            return self.distances_to(int(sources))  # type: ignore[arg-type]
+            return self.distances_to(int(sources))  # type: ignore[arg-type]  # np.isscalar does not narrow
         ids = np.atleast_1d(np.asarray(sources, dtype=np.int64)).tolist()
         if not ids:
             return np.zeros((0, self.size), dtype=np.int32)

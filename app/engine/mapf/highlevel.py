@@ -28,9 +28,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from .avoidance import AvoidanceTable
+from .avoidance import AvoidanceTable, ConflictAvoidance
 from .conflicts import CONFLICT_NAMES, Conflict, all_conflicts, set_row
-from .constraints import Constraint
+from .constraints import Constraint, ConstraintTable
 from .environment import Environment
 from .lowlevel import Budget, SearchStopped
 from .tree import Node, agents_to_replan, constraints_for
@@ -81,7 +81,7 @@ class ConflictSearch:
         conflict_avoidance: bool = True,
         bypass: bool = True,
         budget: Budget | None = None,
-        progress: Callable[[dict], None] | None = None,
+        progress: Callable[[dict[str, Any]], None] | None = None,
         node_limit: int | None = None,
         progress_every_s: float = 0.5,
         root: RootPaths | None = None,
@@ -148,7 +148,8 @@ class ConflictSearch:
         node.paths, node.occ, node.g = child.paths, child.occ, child.g
         node.set_conflicts(child.conflicts)
 
-    def _replan(self, parent: Node, child: Node, agent: int, table, cat) -> Planned | None:
+    def _replan(self, parent: Node, child: Node, agent: int, table: ConstraintTable,
+                cat: ConflictAvoidance | None) -> Planned | None:
         """``agent``'s new path in ``child`` and the lower bound on its cost, or None."""
         return self._plan(agent, table, cat)
 
@@ -204,7 +205,7 @@ class ConflictSearch:
         except SearchStopped as stop:
             return self._outcome("timeout", None, stop.reason, self._stopped_bound(self._popped))
 
-    def _plan(self, agent: int, table, cat) -> Planned | None:
+    def _plan(self, agent: int, table: ConstraintTable, cat: ConflictAvoidance | None) -> Planned | None:
         t0 = time.perf_counter()
         self.counts["low_level_searches"] += 1
         try:
@@ -309,7 +310,7 @@ class ConflictSearch:
 
     # ------------------------------------------------------------------ results
 
-    def _progress_report(self, lower: int) -> dict:
+    def _progress_report(self, lower: int) -> dict[str, Any]:
         return {
             "algo": self.algo,
             "nodes_expanded": self.counts["high_level_expanded"],

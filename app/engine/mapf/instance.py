@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, cast
 
 from .formats import Cell, FormatError, load_structured, parse_libmrp_instance, parse_movingai_map, parse_movingai_scen
 from .grid import Grid
@@ -39,7 +40,7 @@ class MapfInstance:
 
 def _as_cell(value: object, where: str) -> Cell:
     try:
-        x, y = value  # type: ignore[misc]
+        x, y = cast("tuple[Any, Any]", value)  # any value: the unpacking and the checks reject the rest
         if isinstance(x, bool) or isinstance(y, bool) or int(x) != x or int(y) != y:
             raise TypeError
         return int(x), int(y)
@@ -63,7 +64,10 @@ def check_agents(
         raise MapfInputError(f"goals: {len(goals)} goals for {len(starts)} starts (one each)")
     if names is not None and len(names) != len(starts):
         raise MapfInputError(f"names: {len(names)} names for {len(starts)} agents")
-    label = (lambda k: f" ({names[k]})") if names else (lambda k: "")
+
+    def label(k: int) -> str:
+        return f" ({names[k]})" if names else ""
+
     out: dict[str, list[Cell]] = {"starts": [], "goals": []}
     for key, cells in (("starts", starts), ("goals", goals)):
         seen: dict[Cell, int] = {}

@@ -266,7 +266,7 @@ class _Lifelong:
         waiting = [r for r in self.waiting.get(cell, []) if self.wants(r) == cell]
         self.waiting[cell] = waiting
         if waiting:
-            r = min(waiting, key=lambda r: (self.visit(r).order, r))  # type: ignore[union-attr]
+            r = min(waiting, key=lambda r: (self.visit(r).order, r))  # type: ignore[union-attr]  # waiting robots want a cell: a visit
             waiting.remove(r)
             self.staged.pop(r, None)
             self._set_goal(r, cell, 1)
@@ -601,7 +601,7 @@ class _Lifelong:
         t0 = self.clock()
         self.record = record = EventRecord(t, 0, self.mode if self.mode != "joint" else "cbs", 0.0)
         if first:
-            for r in sorted(self.agents, key=lambda r: (self.visit(r).order if self.visit(r) else 0.0, r)):
+            for r in sorted(self.agents, key=lambda r: (self.visit(r).order if self.visit(r) else 0.0, r)):  # type: ignore[union-attr]  # tested first
                 self.desire(r, t)
         for r in sorted(self.stalled):
             self.seq += 1

@@ -123,6 +123,7 @@ def space_time_search(
         occ, chor, final, moves, gtimes = b"", 0, b"", {}, []
     use_cat = cat is not None
     focal = w is not None
+    wf = 1.0 if w is None else w  # the focal weight (read only when focal)
     tm = max(ctime, chor) + 1
     span = (tm + 1) * size
     wait_goal = span  # offset of "on the goal by waiting" states
@@ -142,7 +143,7 @@ def space_time_search(
     # OPEN: `heap` holds the entries with f ≤ bound (keys: conflicts, [f,] larger t, state),
     # `later[f]` the others. A*: bound = the current f. Focal: bound = w · f_min, and
     # fcount[f] counts the live entries per f (f_min is its least key).
-    bound = int(w * f0 + 1e-9) if focal else f0
+    bound = int(wf * f0 + 1e-9) if focal else f0
     heap = [((f0 << SHF) if focal else 0) | (tmax << SHT) | start]
     later: dict[int, list[int]] = {}
     fcount: dict[int, int] = {f0: 1}
@@ -152,6 +153,7 @@ def space_time_search(
     best = {start: 0}
     get = best.get
     expansions = 0
+    old: int | None  # a state's entry in best (None: a successor not pushed yet)
     try:
         while True:
             if focal:
@@ -159,7 +161,7 @@ def space_time_search(
                 # counted: a popped state's children may share its f.
                 if f_min not in fcount and fcount:
                     f_min = min(fcount)
-                    new_bound = int(w * f_min + 1e-9)
+                    new_bound = int(wf * f_min + 1e-9)
                     if new_bound > bound:
                         for fv in [fv for fv in later if fv <= new_bound]:
                             for entry in later.pop(fv):

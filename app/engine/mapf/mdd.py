@@ -17,7 +17,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TypedDict
 
+from .avoidance import ConflictAvoidance
 from .constraints import ConstraintTable
 
 
@@ -137,7 +139,7 @@ def dependent(m1: Mdd, m2: Mdd, succ: Sequence[Sequence[int]]) -> bool:
     moves1: dict[tuple[int, int], list[int]] = {}
     moves2: dict[tuple[int, int], list[int]] = {}
 
-    def step(m: Mdd, edges: set[int], cache: dict, v: int, t: int) -> list[int]:
+    def step(m: Mdd, edges: set[int], cache: dict[tuple[int, int], list[int]], v: int, t: int) -> list[int]:
         out = cache.get((v, t))
         if out is None:
             here, base = m.cells_at(t), t * size
@@ -162,11 +164,21 @@ def dependent(m1: Mdd, m2: Mdd, succ: Sequence[Sequence[int]]) -> bool:
     return True
 
 
+class MddConstraint(TypedDict, total=False):
+    """The one more constraint of :func:`replan_in_mdd` (its keyword arguments)."""
+
+    vertex: tuple[int, int] | None
+    vertices: Sequence[tuple[int, int]]
+    edge: tuple[int, int, int] | None
+    closed_from: tuple[int, int] | None
+    closed_range: tuple[int, int, int] | None
+
+
 def replan_in_mdd(
     mdd: Mdd,
     succ: Sequence[Sequence[int]],
     table: ConstraintTable,
-    cat,
+    cat: ConflictAvoidance | None,
     *,
     vertex: tuple[int, int] | None = None,
     vertices: Sequence[tuple[int, int]] = (),

@@ -92,7 +92,8 @@ def _barrier(mdd: Mdd, width: int, fixed: int, r_i: int, r_g: int, rg_t: int, ho
     return tuple(out)
 
 
-def _barriers(s1: Coord, s2: Coord, rs: Coord, rg: Coord, rg_t: int, m1: Mdd, m2: Mdd, width: int):
+def _barriers(s1: Coord, s2: Coord, rs: Coord, rg: Coord, rg_t: int, m1: Mdd, m2: Mdd,
+              width: int) -> tuple[VertexList, VertexList]:
     def vertical(m: Mdd) -> VertexList:  # fixed column rg[1], rows rs[0] -> rg[0]
         return _barrier(m, width, rg[1], rs[0], rg[0], rg_t, horizontal=False)
 

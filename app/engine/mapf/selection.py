@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 from .conflicts import CORRIDOR_CONFLICT, EDGE_CONFLICT, RECTANGLE_CONFLICT, TARGET_CONFLICT, VERTEX_CONFLICT, Conflict
 
-SelectionRule = Callable[[Conflict, int], tuple]
+SelectionRule = Callable[[Conflict, int], tuple[int, ...]]
 RULES: dict[str, SelectionRule] = {}
 TYPE_RANK = {TARGET_CONFLICT: 0, CORRIDOR_CONFLICT: 1, RECTANGLE_CONFLICT: 2, VERTEX_CONFLICT: 3, EDGE_CONFLICT: 3}
 DEFAULT_RULE = "target-first"
@@ -36,7 +36,7 @@ def rule(name: str) -> Callable[[SelectionRule], SelectionRule]:
 
 
 @rule("target-first")
-def target_first(conflict: Conflict, prio: int) -> tuple:
+def target_first(conflict: Conflict, prio: int) -> tuple[int, ...]:
     """Target conflicts first, then priority (cardinal, semi-cardinal, non-cardinal), then kind
     (corridor, rectangle, vertex/edge), then earliest, then agents.
 
@@ -50,17 +50,17 @@ def target_first(conflict: Conflict, prio: int) -> tuple:
 
 
 @rule("priority-first")
-def priority_first(conflict: Conflict, prio: int) -> tuple:
+def priority_first(conflict: Conflict, prio: int) -> tuple[int, ...]:
     """CBSH2-RTC's order: priority, then kind (target, corridor, rectangle, vertex/edge), then earliest."""
     return (prio, TYPE_RANK[conflict.kind], conflict.t, conflict.a1, conflict.a2)
 
 
 @rule("earliest")
-def earliest(conflict: Conflict, prio: int) -> tuple:
+def earliest(conflict: Conflict, prio: int) -> tuple[int, ...]:
     """The earliest conflict, target conflicts before others at the same time (ECBS; Barer et al., SoCS 2014)."""
     return (conflict.t, 0 if conflict.kind == TARGET_CONFLICT else 1, conflict.a1, conflict.a2)
 
 
-def selection_key(conflict: Conflict, prio: int, name: str = DEFAULT_RULE) -> tuple:
+def selection_key(conflict: Conflict, prio: int, name: str = DEFAULT_RULE) -> tuple[int, ...]:
     """The sort key of ``conflict`` under rule ``name``."""
     return RULES[name](conflict, prio)

@@ -33,7 +33,7 @@ from typing import Any
 from dataclasses import dataclass, field
 from numbers import Integral
 
-from .cbs import CBS, CbsOptions
+from .cbs import CBS, CbsOptions, PairMemo
 from .ecbs import ECBS
 from .environment import UNREACHABLE_H, GridEnvironment
 from .grid import Grid
@@ -113,7 +113,7 @@ def _check_holds(holds: Sequence[int] | None, names: Sequence[str]) -> list[int]
         raise MapfInputError(f"holds: expected one whole number of time steps per agent, not {type(holds).__name__}")
     if len(holds) != n:
         raise MapfInputError(f"holds: {len(holds)} holds for {n} agents (one each)")
-    out = []
+    out: list[int] = []
     for k, h in enumerate(holds):
         if isinstance(h, bool) or not isinstance(h, Integral) or h < 0:
             raise MapfInputError(f"holds[{k}] ({names[k]}): must be a whole number of time steps ≥ 0, not {h!r}")
@@ -134,7 +134,7 @@ class MapfProblem:
     problem: tuple[int, tuple[int, int], str] | None  # unreachable: (agent, cell, why)
     setup_s: float
     root: RootPaths = field(default_factory=lambda: RootPaths.empty(0))
-    memo: dict = field(default_factory=dict)
+    memo: PairMemo = field(default_factory=dict)
 
     def solve(
         self,
@@ -145,7 +145,7 @@ class MapfProblem:
         node_limit: int | None = None,
         options: CbsOptions | Mapping[str, Any] | None = None,
         cancel: Callable[[], bool] | None = None,
-        progress: Callable[[dict], None] | None = None,
+        progress: Callable[[dict[str, Any]], None] | None = None,
         incremental_cat: bool = True,
         started: float | None = None,
     ) -> MapfResult:
@@ -161,7 +161,7 @@ class MapfProblem:
             cbs_options = CbsOptions.parse(options) if algo == "cbs" else None
         except ValueError as exc:
             raise MapfInputError(str(exc)) from None
-        ecbs_options = _ecbs_options(options) if algo == "ecbs" else None  # type: ignore[arg-type]
+        ecbs_options = _ecbs_options(options) if algo == "ecbs" and not isinstance(options, CbsOptions) else None
         wf = float(w) if algo == "ecbs" else None
         names = self.names
 
@@ -245,7 +245,7 @@ def solve(
     node_limit: int | None = None,
     options: CbsOptions | Mapping[str, Any] | None = None,
     cancel: Callable[[], bool] | None = None,
-    progress: Callable[[dict], None] | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
     names: Sequence[str] | None = None,
     holds: Sequence[int] | None = None,
 ) -> MapfResult:

@@ -22,7 +22,7 @@ Branching on a :class:`~.conflicts.Conflict` with cells ``u = cell``, ``v = cell
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -58,7 +58,7 @@ class Node:
         self.npairs = 0
         self.mdds: dict[int, Mdd] = {}
         self.pair_w: dict[tuple[int, int], int] = {}
-        self.depth = 0 if parent is None else parent.depth + 1
+        self.depth: int = 0 if parent is None else parent.depth + 1
         self.serial = 0
 
     def set_conflicts(self, conflicts: list[Conflict]) -> None:
@@ -129,7 +129,7 @@ def changed_agents(constraint: Constraint, num_agents: int) -> Sequence[int]:
     return (constraint.agent,)
 
 
-def classify(conflict: Conflict, mdd_of) -> int:
+def classify(conflict: Conflict, mdd_of: Callable[[int], Mdd]) -> int:
     """Cardinal / semi-cardinal / non-cardinal from the agents' MDD singletons.
 
     A side is cardinal when every cost-optimal path of that agent is where the
@@ -143,7 +143,7 @@ def classify(conflict: Conflict, mdd_of) -> int:
     return SEMI_CARDINAL if c1 or c2 else NON_CARDINAL
 
 
-def cardinal_sides(conflict: Conflict, mdd_of) -> tuple[bool, bool]:
+def cardinal_sides(conflict: Conflict, mdd_of: Callable[[int], Mdd]) -> tuple[bool, bool]:
     """Whether the constraint on ``a1`` (resp. ``a2``) of a vertex, edge or target conflict raises its cost."""
     kind, a1, a2, u, v, t = conflict.kind, conflict.a1, conflict.a2, conflict.cell, conflict.cell2, conflict.t
     if kind == EDGE_CONFLICT:

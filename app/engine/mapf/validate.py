@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from .grid import Grid
 
@@ -32,7 +33,7 @@ class Validation:
     def ok(self) -> bool:
         return not self.problems
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {"valid": self.ok, "problems": self.problems, "sum_of_costs": self.sum_of_costs, "makespan": self.makespan}
 
 
