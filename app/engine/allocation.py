@@ -53,11 +53,15 @@ from __future__ import annotations
 import heapq
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy.optimize import linear_sum_assignment
-from scipy.sparse import bmat, csr_matrix
+from scipy.sparse import bmat, csr_matrix, spmatrix
 from scipy.sparse.csgraph import connected_components
+
+from .arrays import BoolArray, FloatArray, IntArray
 
 LADDER = (1.0, 0.5, 0.25, 0.12, 0.06, 0.03)
 GENERATORS = ("optimal", "next-best", "max-min", "balance", "travel", "priority", "perturbed")
@@ -72,12 +76,12 @@ class RoundProblem:
     work already assigned in earlier rounds.
     """
 
-    scores: np.ndarray
-    feasible: np.ndarray
-    priority: np.ndarray
-    travel: np.ndarray | None = None
-    robot_group: np.ndarray | None = None
-    robot_load: np.ndarray | None = None
+    scores: FloatArray
+    feasible: BoolArray
+    priority: FloatArray
+    travel: npt.NDArray[np.integer[Any]] | None = None
+    robot_group: IntArray | None = None
+    robot_load: FloatArray | None = None
 
     def __post_init__(self) -> None:
         n, m = np.shape(self.scores) if np.ndim(self.scores) == 2 else (-1, -1)
@@ -94,7 +98,7 @@ class RoundProblem:
         return self.scores.shape
 
     @property
-    def tiers(self) -> np.ndarray:
+    def tiers(self) -> IntArray:
         """Rank of each task's priority among the round's distinct levels, 0 = lowest."""
         return np.unique(self.priority, return_inverse=True)[1].reshape(-1)
 
@@ -124,7 +128,7 @@ class Candidate:
     """One candidate assignment: ``task_of[i]`` is robot i's task (column) or −1."""
 
     id: int
-    task_of: np.ndarray
+    task_of: IntArray
     generators: list[str]
     total: float
     quality: float
@@ -143,7 +147,7 @@ class Candidate:
 # --------------------------------------------------------------------------- matching
 
 
-def max_weight_matching(weights: np.ndarray) -> np.ndarray:
+def max_weight_matching(weights: FloatArray) -> IntArray:
     """``task_of`` (n,) of a maximum-weight matching; weights ≤ 0 mean "no edge".
 
     Solved with a rectangular ``linear_sum_assignment`` per connected component of the
@@ -160,7 +164,9 @@ def max_weight_matching(weights: np.ndarray) -> np.ndarray:
         parts = [(np.arange(n), np.arange(m))]
     else:
         graph = csr_matrix(edges)
-        count, labels = connected_components(bmat([[None, graph], [graph.T, None]], format="csr"), directed=False)
+        blocks: list[list[spmatrix[np.bool_] | None]] = [[None, graph], [graph.T, None]]
+        # scipy-stubs: connected_components takes a numeric _spbase, not bmat's spmatrix of bools
+        count, labels = connected_components(bmat(blocks, format="csr"), directed=False)  # type: ignore[arg-type]
         if count == 1:
             parts = [(np.arange(n), np.arange(m))]
         else:
@@ -181,7 +187,7 @@ _SPLIT_MIN_CELLS = 2500
 _MAX_THRESHOLDS = 64
 
 
-def _group(labels: np.ndarray, count: int) -> list[np.ndarray]:
+def _group(labels: npt.NDArray[np.integer[Any]], count: int) -> list[IntArray]:
     """Indices grouped by label (each group ascending)."""
     order = np.argsort(labels, kind="stable")
     bounds = np.searchsorted(labels[order], np.arange(count + 1))
@@ -208,27 +214,27 @@ class _Round:
         self.opt_total = self.total(self.opt)
         self.solves = 1
 
-    def signature(self, task_of: np.ndarray) -> tuple[int, ...]:
+    def signature(self, task_of: IntArray) -> tuple[int, ...]:
         used = task_of[task_of >= 0]
         return tuple(np.bincount(self.tiers[used], minlength=self.levels).tolist())
 
-    def total(self, task_of: np.ndarray) -> float:
+    def total(self, task_of: IntArray) -> float:
         rows = np.nonzero(task_of >= 0)[0]
         return float(self.S[rows, task_of[rows]].sum())
 
-    def acceptable(self, task_of: np.ndarray) -> bool:
+    def acceptable(self, task_of: IntArray) -> bool:
         if self.signature(task_of) != self.opt_sig:
             return False
         return self.total(task_of) >= self.o.quality_floor * self.opt_total - 1e-9
 
-    def solve(self, extra: np.ndarray | None = None, mask: np.ndarray | None = None) -> np.ndarray:
+    def solve(self, extra: FloatArray | None = None, mask: BoolArray | None = None) -> IntArray:
         W = self.W0 if extra is None else np.where(self.F, self.W0 + extra, 0.0)
         if mask is not None:
             W = np.where(mask, W, 0.0)
         self.solves += 1
         return max_weight_matching(W)
 
-    def ladder(self, X: np.ndarray, steps: Sequence[float]) -> np.ndarray | None:
+    def ladder(self, X: FloatArray, steps: Sequence[float]) -> IntArray | None:
         """The matching of ``W + λ X`` for the largest acceptable λ in ``steps``."""
         for lam in steps:
             task_of = self.solve(lam * X)
@@ -238,7 +244,7 @@ class _Round:
 
     # ---- generators
 
-    def next_best(self) -> list[np.ndarray]:
+    def next_best(self) -> list[IntArray]:
         k = self.o.k_best
         pairs = [(i, int(j)) for i, j in enumerate(self.opt) if j >= 0]
         if k <= 0 or not pairs:
@@ -257,11 +263,11 @@ class _Round:
         found.sort(key=lambda t: -t[0])
         return [t for _, t in found[:k]]
 
-    def _murty(self, k: int) -> list[np.ndarray]:
+    def _murty(self, k: int) -> list[IntArray]:
         """Murty's k-best matchings after the optimum (exact; stops at the signature or floor)."""
         W = self.W0
 
-        def solve(include: tuple[tuple[int, int], ...], exclude: frozenset[tuple[int, int]]) -> tuple[float, np.ndarray]:
+        def solve(include: tuple[tuple[int, int], ...], exclude: frozenset[tuple[int, int]]) -> tuple[float, IntArray]:
             """The best matching containing ``include`` and none of ``exclude``, and its weight."""
             Wc = W.copy()
             for i, j in exclude:
@@ -283,10 +289,10 @@ class _Round:
             return value, task_of
 
         counter = 0
-        heap: list[tuple[float, int, tuple[tuple[int, int], ...], frozenset[tuple[int, int]], np.ndarray]] = []
+        heap: list[tuple[float, int, tuple[tuple[int, int], ...], frozenset[tuple[int, int]], IntArray]] = []
         root_value = float(W[np.arange(self.n)[self.opt >= 0], self.opt[self.opt >= 0]].sum())
         heapq.heappush(heap, (-root_value, counter, (), frozenset(), self.opt))
-        out: list[np.ndarray] = []
+        out: list[IntArray] = []
         first = True
         while heap and len(out) < k:
             _, _, include, exclude, task_of = heapq.heappop(heap)
@@ -305,7 +311,7 @@ class _Round:
                 prefix.append(pair)
         return out
 
-    def max_min(self) -> np.ndarray | None:
+    def max_min(self) -> IntArray | None:
         rows = np.nonzero(self.opt >= 0)[0]
         if len(rows) == 0:
             return None
@@ -324,7 +330,7 @@ class _Round:
                 hi = mid - 1
         return best
 
-    def balance(self) -> np.ndarray | None:
+    def balance(self) -> IntArray | None:
         p = self.p
         n = self.n
         group = p.robot_group if p.robot_group is not None else np.zeros(n, dtype=np.int64)
@@ -341,7 +347,7 @@ class _Round:
             return None
         return self.ladder(np.broadcast_to(bonus[:, None], self.F.shape), LADDER)
 
-    def travel(self) -> np.ndarray | None:
+    def travel(self) -> IntArray | None:
         D = self.p.travel
         if D is None:
             return None
@@ -351,19 +357,19 @@ class _Round:
             return None
         return self.ladder(-D / top, LADDER)
 
-    def priority(self) -> np.ndarray | None:
+    def priority(self) -> IntArray | None:
         pr = np.asarray(self.p.priority, dtype=np.float64)
         if pr.size == 0 or np.ptp(pr) == 0:
             return None
         return self.ladder(self.S * ((pr - pr.min()) / np.ptp(pr))[None, :], LADDER)
 
-    def perturbed(self, rng: np.random.Generator) -> np.ndarray | None:
+    def perturbed(self, rng: np.random.Generator) -> IntArray | None:
         noise = np.clip(rng.standard_normal(self.F.shape), -1.0, 1.0)
         s = self.o.perturbation
         return self.ladder(noise, (s, s / 2, s / 4))
 
 
-def optimum(problem: RoundProblem) -> np.ndarray:
+def optimum(problem: RoundProblem) -> IntArray:
     """``task_of`` of the round's optimum (the most tasks, higher priorities first, then the
     largest total suitability; see the module docstring): one weighted matching."""
     return _Round(problem, CandidateOptions()).opt
@@ -371,7 +377,7 @@ def optimum(problem: RoundProblem) -> np.ndarray:
 
 def generate_candidates(problem: RoundProblem, options: CandidateOptions = CandidateOptions(), *,
                         round_index: int = 0,
-                        extra: Sequence[tuple[str, np.ndarray]] = ()) -> tuple[list[Candidate], dict[str, float]]:
+                        extra: Sequence[tuple[str, IntArray]] = ()) -> tuple[list[Candidate], dict[str, float]]:
     """The round's candidates, the optimum first (id 0), and statistics of the generation.
 
     ``extra`` adds ``(name, task_of)`` assignments made elsewhere (a baseline matcher) after
@@ -384,7 +390,7 @@ def generate_candidates(problem: RoundProblem, options: CandidateOptions = Candi
     if unknown:
         raise ValueError(f"generators: unknown {', '.join(unknown)} (known: {', '.join(GENERATORS)})")
     r = _Round(problem, options)
-    found: list[tuple[str, np.ndarray]] = [("optimal", r.opt)]
+    found: list[tuple[str, IntArray]] = [("optimal", r.opt)]
     gens = set(options.generators)
     if "next-best" in gens:
         found += [("next-best", t) for t in r.next_best()]
@@ -424,7 +430,7 @@ def generate_candidates(problem: RoundProblem, options: CandidateOptions = Candi
     return candidates, stats
 
 
-def _checked_task_of(name: str, task_of: np.ndarray, feasible: np.ndarray) -> np.ndarray:
+def _checked_task_of(name: str, task_of: IntArray, feasible: BoolArray) -> IntArray:
     """``task_of`` as an int64 (n,) array; ValueError naming ``name`` unless it is a matching of feasible pairs."""
     n, m = feasible.shape
     t = np.asarray(task_of)
@@ -443,7 +449,7 @@ def _checked_task_of(name: str, task_of: np.ndarray, feasible: np.ndarray) -> np
     return t
 
 
-def random_candidates(n: int, m: int, count: int, rng: np.random.Generator) -> list[np.ndarray]:
+def random_candidates(n: int, m: int, count: int, rng: np.random.Generator) -> list[IntArray]:
     """``count`` uniformly random complete assignments (the original authors' candidates).
 
     Each pairs min(n, m) robots and tasks at random (a random injective map), feasible or

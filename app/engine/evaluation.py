@@ -264,12 +264,20 @@ def run_method(scenario: Scenario, method: str, *, seed: int = 0, path_options: 
     plan = run_plan(scenario, options, llm=llm, adjudicator=adjudicator, matcher=matcher)
     dropped = matcher.infeasible_pairs if isinstance(matcher, RandomVotingMatcher) else 0
     row: dict[str, Any] = {"method": method, "status": plan.status}
-    row.update(assignment_metrics(scenario, plan.matrix, plan.assignment, dropped_infeasible=dropped))
+    row.update(assignment_metrics(scenario, plan.matrix, _rounds_of(plan), dropped_infeasible=dropped))
     row["sum_of_costs"] = plan.paths.sum_of_costs if plan.succeeded else None
     row["makespan"] = plan.paths.makespan if plan.succeeded else None
     for key, value in plan.stage_seconds.items():
         row[f"seconds_{key}"] = value
     return MethodRun(method, plan, row)
+
+
+def _rounds_of(plan: PlanResult) -> AssignmentResult:
+    """The rounds assignment of ``plan``: what the metrics compare (a ``path_options`` of
+    ``schedule="continuous"`` has no rounds to measure)."""
+    if not isinstance(plan.assignment, AssignmentResult):
+        raise ValueError("the evaluation measures rounds plans: path_options must not set schedule='continuous'")
+    return plan.assignment
 
 
 # --------------------------------------------------------------------------- the LLM stage's effect
@@ -297,7 +305,7 @@ def llm_effect(scenario: Scenario, without: PlanResult, with_llm: PlanResult) ->
 
     names = [t.name for t in scenario.tasks]
     changed = [n for n in names if before.get(n) != after.get(n)]
-    rounds = with_llm.assignment.rounds
+    rounds = _rounds_of(with_llm).rounds
     asked = sum(1 for r in rounds if r.adjudication and r.adjudication.get("asked"))
     return {
         "tasks": len(names),

@@ -19,7 +19,9 @@ import binascii
 from collections.abc import Iterable, Sequence
 
 import numpy as np
+import numpy.typing as npt
 
+from .arrays import BoolArray
 from .mapf.formats import PASSABLE, FormatError, parse_movingai_map
 
 Cell = tuple[int, int]
@@ -29,7 +31,7 @@ class GridError(ValueError):
     """A bitmap or cell list that does not fit the grid; the message says why."""
 
 
-def empty(width: int, height: int) -> np.ndarray:
+def empty(width: int, height: int) -> BoolArray:
     return np.zeros((height, width), dtype=bool)
 
 
@@ -38,7 +40,7 @@ def nbytes(width: int, height: int) -> int:
     return (width * height + 7) // 8
 
 
-def from_cells(width: int, height: int, cells: Iterable[Sequence[int]]) -> np.ndarray:
+def from_cells(width: int, height: int, cells: Iterable[Sequence[int]]) -> BoolArray:
     """The grid with ``cells`` blocked (each inside the grid: the caller has checked them)."""
     grid = empty(width, height)
     xy = np.asarray(list(cells), dtype=np.int64).reshape(-1, 2)
@@ -47,17 +49,18 @@ def from_cells(width: int, height: int, cells: Iterable[Sequence[int]]) -> np.nd
     return grid
 
 
-def cells(grid: np.ndarray) -> list[list[int]]:
+def cells(grid: BoolArray) -> list[list[int]]:
     """The blocked cells ``[x, y]``, row by row (y, then x, ascending)."""
     ys, xs = np.nonzero(grid)
-    return np.column_stack((xs, ys)).tolist()
+    out: list[list[int]] = np.column_stack((xs, ys)).tolist()
+    return out
 
 
-def to_bytes(grid: np.ndarray) -> bytes:
+def to_bytes(grid: BoolArray) -> bytes:
     return np.packbits(grid.reshape(-1)).tobytes()
 
 
-def from_bytes(width: int, height: int, data: bytes) -> np.ndarray:
+def from_bytes(width: int, height: int, data: bytes) -> BoolArray:
     """The grid of a bitmap; :class:`GridError` if its length or padding is wrong."""
     need = nbytes(width, height)
     if len(data) != need:
@@ -68,11 +71,11 @@ def from_bytes(width: int, height: int, data: bytes) -> np.ndarray:
     return bits[: width * height].astype(bool).reshape(height, width)
 
 
-def to_base64(grid: np.ndarray) -> str:
+def to_base64(grid: BoolArray) -> str:
     return base64.b64encode(to_bytes(grid)).decode("ascii")
 
 
-def from_base64(width: int, height: int, text: str) -> np.ndarray:
+def from_base64(width: int, height: int, text: str) -> BoolArray:
     try:
         data = base64.b64decode(text, validate=True)
     except (binascii.Error, ValueError):
@@ -80,7 +83,7 @@ def from_base64(width: int, height: int, text: str) -> np.ndarray:
     return from_bytes(width, height, data)
 
 
-def from_map_text(text: str) -> tuple[int, int, np.ndarray]:
+def from_map_text(text: str) -> tuple[int, int, BoolArray]:
     """``(width, height, grid)`` of MovingAI map text; :class:`FormatError` as the engine's parser."""
     lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     start = next((k for k, line in enumerate(lines) if line.strip().lower() == "map"), None)
@@ -102,9 +105,9 @@ def from_map_text(text: str) -> tuple[int, int, np.ndarray]:
     return width, height, (~passable).reshape(height, width)
 
 
-def to_map_text(grid: np.ndarray) -> str:
+def to_map_text(grid: BoolArray) -> str:
     """MovingAI map text of the grid (``@`` blocked, ``.`` free)."""
     height, width = grid.shape
     chars = np.where(grid, ord("@"), ord(".")).astype(np.uint8)
-    rows = np.concatenate([chars, np.full((height, 1), ord("\n"), dtype=np.uint8)], axis=1)
+    rows: npt.NDArray[np.uint8] = np.concatenate([chars, np.full((height, 1), ord("\n"), dtype=np.uint8)], axis=1)
     return f"type octile\nheight {height}\nwidth {width}\nmap\n" + rows.tobytes().decode("ascii").rstrip("\n")

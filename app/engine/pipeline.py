@@ -292,7 +292,7 @@ def _final_llm_report(stage: LLMStage | None, info: dict[str, Any]) -> None:
         info["report"] = dict(report)
 
 
-def _unassigned_tasks(scenario: Scenario, result: AssignmentResult) -> list[dict[str, str]]:
+def _unassigned_tasks(scenario: Scenario, result: AssignmentResult | ContinuousAssignment) -> list[dict[str, str]]:
     """The assignment's unassigned tasks, with the offline robot named where one holds the task's cell."""
     offline = {tuple(r.start): r.name for r in scenario.robots if r.status != "available"}
     where = {t.name: tuple(t.location) for t in scenario.tasks}

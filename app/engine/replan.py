@@ -204,7 +204,7 @@ def replan_scenario(
             continue
         if tasks[name]["status"] != "done":
             cell = tuple(tasks[name]["location"])
-            raise _fail(f"changes.add_obstacles[{new_cells[cell]}]",  # type: ignore[index]
+            raise _fail(f"changes.add_obstacles[{new_cells[cell]}]",
                         f"cell {list(cell)} holds task '{name}' ({tasks[name]['status']}): remove it with "
                         "changes.remove_tasks first")
         dropped_done.append(name)

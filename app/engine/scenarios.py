@@ -365,7 +365,8 @@ class _Fleet:
         self.traits = np.array([[r["capabilities"][a] for a in NUMBER_TRAITS] for r in self.robots], dtype=float).reshape(-1, len(NUMBER_TRAITS))
 
     def value(self, robot: int, attr: str) -> float | int:
-        return self.robots[robot]["capabilities"][attr]
+        value: float | int = self.robots[robot]["capabilities"][attr]
+        return value
 
 
 def _thresholds(rng: np.random.Generator, fleet: _Fleet, pool: np.ndarray,

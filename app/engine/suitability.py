@@ -616,7 +616,8 @@ def compute_suitability(scenario: Scenario, rules: SuitabilityRules = DEFAULT_RU
             c_cols += [vocab_words[w] for w in ws]
         R = csr_matrix((np.ones(len(r_rows), dtype=np.int32), (r_rows, r_cols)), shape=(n_r, V))
         C = csr_matrix((np.ones(len(c_rows), dtype=np.int32), (c_rows, c_cols)), shape=(len(comp_task), V))
-        matched = (R @ C.T).toarray()  # shared keywords per (robot, component); sparse, no BLAS threads
+        # shared keywords per (robot, component); sparse, no BLAS threads
+        matched = (R @ C.T).toarray()  # type: ignore[union-attr]  # sparse @ sparse is sparse (scipy-stubs: or dense)
         kw_fit = rules.fallback_neutral + rules.fallback_per_keyword * np.minimum(matched, rules.fallback_max_keywords)
         comp_cols = np.array([j for j, _ in comp_task], dtype=np.int64)
         comp_w = np.array([c.weight for _, c in comp_task])

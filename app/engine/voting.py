@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from .arrays import FloatArray, IntArray
+
 DEFAULT_GRADE_BANDS = (0.2, 0.4, 0.6, 0.8, 0.9)
 GRADE_NAMES = ("reject", "poor", "fair", "good", "very good", "excellent")
 
@@ -68,8 +70,8 @@ class VotingParams:
 @dataclass(frozen=True)
 class MethodResult:
     method: str
-    scores: np.ndarray  # (m,) the method's own score, higher is better
-    levels: np.ndarray  # (m,) 0 = best; equal = the method cannot separate them
+    scores: FloatArray  # (m,) the method's own score, higher is better
+    levels: IntArray  # (m,) 0 = best; equal = the method cannot separate them
     ranking: tuple[int, ...]  # all candidates, best first, after the tie-breaks
     details: dict[str, Any] = field(default_factory=dict)
 
@@ -100,7 +102,7 @@ class MethodResult:
         return out
 
 
-def tiers_of(levels: np.ndarray, ranking: tuple[int, ...]) -> tuple[tuple[int, ...], ...]:
+def tiers_of(levels: IntArray, ranking: tuple[int, ...]) -> tuple[tuple[int, ...], ...]:
     """Group ``ranking`` into runs of equal ``levels`` (the ranking orders levels best first).
 
     >>> tiers_of(np.array([0, 0, 1, 0]), (1, 0, 3, 2))
@@ -123,11 +125,14 @@ def ranking_text(tiers: tuple[tuple[int, ...], ...], ids: list[int] | None = Non
     >>> ranking_text(((0, 1, 2), (5,), (3, 4)))
     '#0 = #1 = #2 › #5 › #3 = #4'
     """
-    name = (lambda c: f"#{c}") if ids is None else (lambda c: f"#{ids[c]}")
+
+    def name(c: int) -> str:
+        return f"#{c}" if ids is None else f"#{ids[c]}"
+
     return " › ".join(" = ".join(name(c) for c in tier) for tier in tiers)
 
 
-Method = Callable[[np.ndarray, np.ndarray, VotingParams], MethodResult]
+Method = Callable[[FloatArray, FloatArray, VotingParams], MethodResult]
 METHODS: dict[str, Method] = {}
 
 
@@ -141,7 +146,7 @@ def register(name: str) -> Callable[[Method], Method]:
     return wrap
 
 
-def _order(keys: list[np.ndarray], tiebreak: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
+def _order(keys: list[FloatArray], tiebreak: FloatArray) -> tuple[IntArray, tuple[int, ...]]:
     """Levels from ``keys`` (most significant first, higher better) and the ranking with the tie-breaks."""
     m = len(tiebreak)
     idx = np.arange(m)
@@ -153,7 +158,7 @@ def _order(keys: list[np.ndarray], tiebreak: np.ndarray) -> tuple[np.ndarray, tu
     return levels, tuple(int(c) for c in ranking)
 
 
-def _check(ratings: np.ndarray, tiebreak: np.ndarray) -> np.ndarray:
+def _check(ratings: FloatArray, tiebreak: FloatArray) -> FloatArray:
     r = np.asarray(ratings, dtype=np.float64)
     if r.ndim != 2 or r.shape[1] == 0:
         raise ValueError(f"ratings must be a (voters, candidates) array with a candidate, got shape {r.shape}")
@@ -164,7 +169,7 @@ def _check(ratings: np.ndarray, tiebreak: np.ndarray) -> np.ndarray:
     return r
 
 
-def average_ranks(values: np.ndarray) -> np.ndarray:
+def average_ranks(values: FloatArray) -> FloatArray:
     """Ranks 1…n along the last axis, ties sharing their mean rank (``scipy.stats.rankdata``'s
     ``"average"``, without importing ``scipy.stats``, which costs a service process ~0.5–0.9 s).
 
@@ -191,7 +196,7 @@ def average_ranks(values: np.ndarray) -> np.ndarray:
 
 
 @register("borda")
-def borda(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingParams) -> MethodResult:
+def borda(ratings: FloatArray, tiebreak: FloatArray, params: VotingParams) -> MethodResult:
     """Borda: each voter gives a candidate one point per candidate it rates strictly lower
     and half a point per other candidate it rates equal (the symmetric treatment of ties);
     the highest total wins. Ties: ``tiebreak``, then the lower index. O(V · m log m).
@@ -206,7 +211,7 @@ def borda(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingParams) -> Me
 
 
 @register("approval")
-def approval(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingParams) -> MethodResult:
+def approval(ratings: FloatArray, tiebreak: FloatArray, params: VotingParams) -> MethodResult:
     """Approval: a voter approves every candidate it rates ≥ ``approval_threshold``; most
     approvals wins. Ties: ``tiebreak``, then the lower index. O(V · m).
 
@@ -219,12 +224,12 @@ def approval(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingParams) ->
     return MethodResult("approval", counts, levels, ranking, {"threshold": params.approval_threshold})
 
 
-def grades(ratings: np.ndarray, bands: tuple[float, ...] = DEFAULT_GRADE_BANDS) -> np.ndarray:
+def grades(ratings: FloatArray, bands: tuple[float, ...] = DEFAULT_GRADE_BANDS) -> IntArray:
     """Majority Judgment grades 0 … len(bands) of ``ratings``: ``#{b in bands : r ≥ b}``."""
     return np.searchsorted(np.asarray(bands), ratings, side="right")
 
 
-def majority_value(grades_of_candidate: np.ndarray) -> np.ndarray:
+def majority_value(grades_of_candidate: IntArray) -> IntArray:
     """The Balinski–Laraki majority value of one candidate's grades: the lower median,
     then the lower median of the grades left after removing one instance of it, and so on
     (a sequence as long as the number of voters)."""
@@ -235,7 +240,7 @@ def majority_value(grades_of_candidate: np.ndarray) -> np.ndarray:
     return np.asarray(out, dtype=np.int64)
 
 
-def _removal_order(n: int) -> np.ndarray:
+def _removal_order(n: int) -> IntArray:
     """Positions in the sorted grades taken by successive lower medians (see majority_value)."""
     pos = list(range(n))
     out = []
@@ -245,7 +250,7 @@ def _removal_order(n: int) -> np.ndarray:
 
 
 @register("majority_judgment")
-def majority_judgment(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingParams) -> MethodResult:
+def majority_judgment(ratings: FloatArray, tiebreak: FloatArray, params: VotingParams) -> MethodResult:
     """Majority Judgment (Balinski & Laraki, PNAS 104(21), 2007). Ratings become grades by
     ``grade_bands``; a candidate's grade is its lower median grade; candidates with the same
     median are ordered by their majority values (repeatedly remove one instance of the
@@ -273,7 +278,7 @@ def majority_judgment(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingP
 
 
 @register("cumulative")
-def cumulative(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingParams) -> MethodResult:
+def cumulative(ratings: FloatArray, tiebreak: FloatArray, params: VotingParams) -> MethodResult:
     """Cumulative voting: each voter spreads ``budget`` over the candidates in proportion to
     its ratings (a voter rating everything 0 abstains); the largest total wins. Ties:
     ``tiebreak``, then the lower index. O(V · m).
@@ -289,14 +294,15 @@ def cumulative(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingParams) 
     return MethodResult("cumulative", points, levels, ranking, {"budget": params.budget})
 
 
-def pairwise_wins(ratings: np.ndarray) -> np.ndarray:
+def pairwise_wins(ratings: FloatArray) -> IntArray:
     """``P[a, b]`` = number of voters rating a strictly above b. O(m² · V), vectorised."""
     r = np.asarray(ratings, dtype=np.float64)
-    return (r[:, :, None] > r[:, None, :]).sum(axis=0)
+    wins: IntArray = (r[:, :, None] > r[:, None, :]).sum(axis=0)
+    return wins
 
 
 @register("condorcet")
-def condorcet(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingParams) -> MethodResult:
+def condorcet(ratings: FloatArray, tiebreak: FloatArray, params: VotingParams) -> MethodResult:
     """Condorcet with Copeland completion: a beats b when more voters rate a above b than b
     above a. The Condorcet winner beats every other candidate; ranking is by Copeland score
     (1 per pairwise win, ½ per pairwise tie, 0 per loss), which puts a Condorcet winner first
@@ -318,7 +324,7 @@ def condorcet(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingParams) -
 
 
 @register("range")
-def range_voting(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingParams) -> MethodResult:
+def range_voting(ratings: FloatArray, tiebreak: FloatArray, params: VotingParams) -> MethodResult:
     """Range (score) voting: the mean rating over the voters; the highest wins. Ties:
     ``tiebreak``, then the lower index. O(V · m). In an assignment round it is the total
     suitability up to a constant, so the optimal assignment wins Range when it is offered.
@@ -334,8 +340,8 @@ def range_voting(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingParams
 
 @dataclass(frozen=True)
 class HybridResult:
-    scores: np.ndarray  # (m,) Borda points over the methods
-    normalized: np.ndarray  # scores / (methods · (m − 1))
+    scores: FloatArray  # (m,) Borda points over the methods
+    normalized: FloatArray  # scores / (methods · (m − 1))
     ranking: tuple[int, ...]
     agreement: float  # share of the methods ranking the winner first or tied first
     kendall_w: float
@@ -347,7 +353,7 @@ class HybridResult:
         return self.ranking[0]
 
     @property
-    def levels(self) -> np.ndarray:
+    def levels(self) -> IntArray:
         """0 = best; candidates with equal hybrid points share a level."""
         return np.unique(-np.round(self.scores, 9), return_inverse=True)[1].reshape(-1)
 
@@ -364,7 +370,7 @@ class HybridResult:
                 "kendall_w": round(self.kendall_w, digits), "margin": round(self.margin, digits), **extra}
 
 
-def kendall_w(levels: list[np.ndarray]) -> float:
+def kendall_w(levels: list[IntArray]) -> float:
     """Kendall's W of weak orders (``levels``: 0 = best), with the correction for ties."""
     M = len(levels)
     m = len(levels[0]) if M else 0
@@ -381,7 +387,7 @@ def kendall_w(levels: list[np.ndarray]) -> float:
     return 1.0 if denom <= 0 else float(12.0 * S / denom)
 
 
-def hybrid(results: Mapping[str, MethodResult], tiebreak: np.ndarray) -> HybridResult:
+def hybrid(results: Mapping[str, MethodResult], tiebreak: FloatArray) -> HybridResult:
     """Borda over the methods' weak orders (see the module docstring). O(methods · m²)."""
     levels = [res.levels for res in results.values()]
     m = len(tiebreak)
@@ -400,6 +406,6 @@ def hybrid(results: Mapping[str, MethodResult], tiebreak: np.ndarray) -> HybridR
     return HybridResult(points, normalized, ranking, float(agreement), kendall_w(levels), margin, agreeing)
 
 
-def run_methods(ratings: np.ndarray, tiebreak: np.ndarray, params: VotingParams = VotingParams()) -> dict[str, MethodResult]:
+def run_methods(ratings: FloatArray, tiebreak: FloatArray, params: VotingParams = VotingParams()) -> dict[str, MethodResult]:
     """Every registered method on the same ballots, in registration order."""
     return {name: fn(ratings, tiebreak, params) for name, fn in METHODS.items()}

@@ -38,7 +38,7 @@ CORE_RESOLVERS: list[tuple[str, re.Pattern[str], list[str]]] = [
 class Loader(yaml.SafeLoader):
     """``yaml.SafeLoader`` with the YAML 1.2 core schema's implicit resolvers (and no others)."""
 
-    yaml_implicit_resolvers: dict = {}
+    yaml_implicit_resolvers: dict[str | None, list[tuple[str, re.Pattern[str]]]] = {}
 
 
 for _tag, _regexp, _first in CORE_RESOLVERS:
@@ -83,4 +83,5 @@ def load(text: str) -> Any:
 
 def dump(data: Any, **kwargs: Any) -> str:
     """``yaml.safe_dump(data, **kwargs)`` whose output :func:`load` reads back as ``data``."""
-    return yaml.dump(data, Dumper=Dumper, **kwargs)
+    text: str = yaml.dump(data, Dumper=Dumper, **kwargs)
+    return text

@@ -18,12 +18,17 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Iterable, Sequence
-from typing import Protocol
+from typing import Protocol, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
+from ..arrays import IntArray
+
+Distances: TypeAlias = npt.NDArray[np.int32]
+"""Exact step counts, ``UNREACHABLE`` where none."""
 UNREACHABLE = -1
 DISTANCE_CACHE_BYTES = 512 * 1024 * 1024
 BATCH_BYTES = 160 * 1024 * 1024  # float64 rows of one csgraph call
@@ -37,13 +42,13 @@ class SiteLike(Protocol):
     @property
     def height(self) -> int: ...
     @property
-    def obstacles(self) -> Iterable[tuple[int, int]]: ...
+    def obstacles(self) -> Iterable[Sequence[int]]: ...
 
 
 class Grid:
     """A ``width`` × ``height`` grid with blocked cells."""
 
-    def __init__(self, width: int, height: int, blocked: Iterable[tuple[int, int]] = (), *,
+    def __init__(self, width: int, height: int, blocked: Iterable[Sequence[int]] = (), *,
                  distance_cache_bytes: int = DISTANCE_CACHE_BYTES):
         self.width = int(width)
         self.height = int(height)
@@ -53,7 +58,7 @@ class Grid:
         self._graph: csr_matrix | None = None
         self._neighbors: list[tuple[int, ...]] | None = None
         self.distance_cache_bytes = int(distance_cache_bytes)
-        self._tables: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._tables: OrderedDict[int, Distances] = OrderedDict()
         self._table_bytes = 0
 
     @classmethod
@@ -119,12 +124,12 @@ class Grid:
             self._graph = csr_matrix((np.ones(len(r), dtype=np.int8), (r, c)), shape=(self.size, self.size))
         return self._graph
 
-    def _bfs(self, sources: np.ndarray) -> np.ndarray:
+    def _bfs(self, sources: IntArray) -> Distances:
         """Exact distances ``(len(sources), size)`` (int32, ``-1`` unreachable): one csgraph call."""
         dist = shortest_path(self.graph(), method="D", unweighted=True, directed=False, indices=sources)
         return np.where(np.isfinite(dist), dist, UNREACHABLE).astype(np.int32)
 
-    def distances_to(self, cell_id: int) -> np.ndarray:
+    def distances_to(self, cell_id: int) -> Distances:
         """Exact distances (int32, read-only, ``-1`` unreachable) from every cell to ``cell_id``.
 
         Memoised (see the module doc): a second call for the same cell does no search.
@@ -133,12 +138,12 @@ class Grid:
         """
         return self.distances_to_many([cell_id])[0]
 
-    def distances_to_many(self, cell_ids: Iterable[int]) -> list[np.ndarray]:
+    def distances_to_many(self, cell_ids: Iterable[int]) -> list[Distances]:
         """:meth:`distances_to` for each cell id, the misses searched together (in batches of bounded memory)."""
         ids = [int(c) for c in cell_ids]
         tables = self._tables
         missing = list(dict.fromkeys(c for c in ids if c not in tables))
-        found: dict[int, np.ndarray] = {}
+        found: dict[int, Distances] = {}
         batch = max(1, BATCH_BYTES // max(8 * self.size, 1))
         for k in range(0, len(missing), batch):
             chunk = missing[k:k + batch]
@@ -161,14 +166,14 @@ class Grid:
             out.append(row)
         return out
 
-    def _remember(self, cell_id: int, row: np.ndarray) -> None:
+    def _remember(self, cell_id: int, row: Distances) -> None:
         self._tables[cell_id] = row
         self._table_bytes += row.nbytes
         while self._table_bytes > self.distance_cache_bytes and self._tables:
             _, old = self._tables.popitem(last=False)
             self._table_bytes -= old.nbytes
 
-    def distances_from(self, sources: Sequence[int] | int) -> np.ndarray:
+    def distances_from(self, sources: Sequence[int] | int) -> Distances:
         """Exact distances (int32, ``-1`` unreachable) from each source cell id to every cell.
 
         One source gives shape ``(size,)`` (the memoised, read-only table of
@@ -181,7 +186,7 @@ class Grid:
             return np.zeros((0, self.size), dtype=np.int32)
         return np.stack(self.distances_to_many(ids))
 
-    def pairwise_distances(self, sources: Sequence[Sequence[int]], targets: Sequence[Sequence[int]]) -> np.ndarray:
+    def pairwise_distances(self, sources: Sequence[Sequence[int]], targets: Sequence[Sequence[int]]) -> Distances:
         """Distances ``(len(sources), len(targets))`` between ``(x, y)`` cells, ``-1`` unreachable.
 
         Reads the memo of :meth:`distances_to`, from the side (sources or targets) that

@@ -166,7 +166,7 @@ class _Stop(Exception):
 class _Lifelong:
     """State of one lifelong plan (see the module docstring)."""
 
-    def __init__(self, grid: Grid, names: Sequence[str], starts: Sequence[Cell], agents: Sequence[int],
+    def __init__(self, grid: Grid, names: Sequence[str], starts: Sequence[Sequence[int]], agents: Sequence[int],
                  visits: dict[int, list[Visit]], *, mode: str, deadline: float, cancel: Callable[[], bool] | None,
                  clock: Callable[[], float], joint: Callable[..., Any] | None, joint_share: float = 0.5):
         self.grid = grid
@@ -673,7 +673,7 @@ class _Lifelong:
                                f"waits for its cell {list(self.grid.xy(c)) if c is not None else None}{why}",
                                self.names[r], self.grid.xy(c) if c is not None else None)
 
-    def timelines(self, names: Sequence[str], starts: Sequence[Cell]) -> list[list[Cell]]:
+    def timelines(self, names: Sequence[str], starts: Sequence[Sequence[int]]) -> list[list[Cell]]:
         out = []
         for r in range(len(names)):
             if r in self.path:
@@ -686,7 +686,7 @@ class _Lifelong:
         return out
 
 
-def plan_lifelong(grid: Grid, names: Sequence[str], starts: Sequence[Cell], agents: Sequence[int],
+def plan_lifelong(grid: Grid, names: Sequence[str], starts: Sequence[Sequence[int]], agents: Sequence[int],
                   visits: dict[int, list[Visit]], *, mode: str = "auto", joint_max_agents: int = 50,
                   joint: Callable[..., Any] | None = None, joint_share: float = 0.5, time_limit_s: float = 60.0,
                   cancel: Callable[[], bool] | None = None, progress: Callable[[dict[str, Any]], None] | None = None,

@@ -32,13 +32,14 @@ from typing import Any
 
 import numpy as np
 
+from ..arrays import FloatArray
 from ..assignment import Adjudication, AdjudicationRequest, Adjudicator
 from ..voting import HybridResult, MethodResult, VotingParams, hybrid, run_methods
 from .candidates import CandidateSet, ScheduleCandidate
 from .problem import ScheduleProblem
 
 
-def ballots(problem: ScheduleProblem, candidates: Sequence[ScheduleCandidate]) -> np.ndarray:
+def ballots(problem: ScheduleProblem, candidates: Sequence[ScheduleCandidate]) -> FloatArray:
     """Ratings ``(robots + tasks, candidates)`` (see the module docstring)."""
     p = problem
     k = len(candidates)
@@ -69,7 +70,7 @@ def ballots(problem: ScheduleProblem, candidates: Sequence[ScheduleCandidate]) -
     return np.clip(out, 0.0, 1.0)
 
 
-def tiebreak(candidates: Sequence[ScheduleCandidate]) -> np.ndarray:
+def tiebreak(candidates: Sequence[ScheduleCandidate]) -> FloatArray:
     """Higher is better: the shorter makespan, then the larger total (then the lower id)."""
     order = sorted(range(len(candidates)), key=lambda c: (candidates[c].makespan, -candidates[c].total, c))
     out = np.zeros(len(candidates))

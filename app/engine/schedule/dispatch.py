@@ -46,6 +46,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..allocation import RoundProblem, optimum
+from ..arrays import FloatArray, IntArray
 from .problem import FAR, ScheduleProblem
 from .timing import Sequences, Timing
 
@@ -101,14 +102,15 @@ class _Builder:
         self._ready_list = [j for j in self._ready_list if not self.scheduled[j]]
         return self._ready_list
 
-    def _begin(self, robots: np.ndarray, cols: np.ndarray, legs: np.ndarray) -> np.ndarray:
+    def _begin(self, robots: IntArray, cols: IntArray, legs: IntArray) -> FloatArray:
         """(robots, cols): the earliest start of each task for each robot, appended to its sequence:
         after its arrival, the task's release and, on a cell given out before, one step after that
         task ends (at once for the robot that did it)."""
         begin = np.maximum(self.avail[robots][:, None] + legs, self.release[cols][None, :])
         c = self.cell_of[cols]
         gate = self.cell_end[c][None, :] + (robots[:, None] != self.cell_robot[c][None, :])
-        return np.maximum(begin, gate)
+        out: FloatArray = np.maximum(begin, gate)
+        return out
 
     def _column(self, j: int) -> None:
         p = self.p
@@ -125,7 +127,7 @@ class _Builder:
         begin = self._begin(np.array([i]), c, leg[None, :])[0]
         self.F[i, c] = np.where(p.capable[i, c] & (leg < FAR), begin + p.duration[c], INF)
 
-    def costs(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+    def costs(self, j: int) -> tuple[FloatArray, FloatArray]:
         f = self.F[:, j]
         return f, f + self.penalty[:, j]
 
@@ -164,6 +166,7 @@ def list_schedule(problem: ScheduleProblem, rule: str = "critical-path", fit: fl
             raise ValueError("no task is ready: the dependencies have a cycle")
         cols = np.array(ready, dtype=np.int64)
         if rule in ("critical-path", "priority"):
+            top: IntArray | FloatArray  # the rule's key of each ready task (the tail, or priority first)
             if rule == "critical-path":
                 keys = np.lexsort((cols, -tail[cols]))
                 top = -tail[cols]

@@ -28,6 +28,7 @@ from functools import cached_property
 
 import numpy as np
 
+from ..arrays import BoolArray, FloatArray, IntArray
 from ..assignment import Participants
 from ..mapf.grid import Grid
 from ..profiles import Scenario
@@ -40,25 +41,25 @@ class ScheduleProblem:
     """One plan's scheduling data: ``n`` robots × ``m`` tasks (see the module docstring)."""
 
     robot_names: list[str]
-    robot_index: np.ndarray  # (n,) scenario robot indices
+    robot_index: IntArray  # (n,) scenario robot indices
     robot_types: list[str]
-    starts: np.ndarray  # (n,) start cell ids
-    ready: np.ndarray  # (n,) time step from which each robot is free
+    starts: IntArray  # (n,) start cell ids
+    ready: IntArray  # (n,) time step from which each robot is free
     task_names: list[str]
-    task_index: np.ndarray  # (m,) scenario task indices
+    task_index: IntArray  # (m,) scenario task indices
     task_types: list[str | None]
-    cells: np.ndarray  # (m,) task cell ids
-    duration: np.ndarray  # (m,) time steps of work
-    priority: np.ndarray  # (m,)
+    cells: IntArray  # (m,) task cell ids
+    duration: IntArray  # (m,) time steps of work
+    priority: FloatArray  # (m,)
     deps: list[tuple[int, ...]]
-    capable: np.ndarray  # (n, m) bool
-    score: np.ndarray  # (n, m) suitability, 0 where not capable
-    start_dist: np.ndarray  # (n, m) int64
-    task_dist: np.ndarray  # (m, m) int64
+    capable: BoolArray  # (n, m) bool
+    score: FloatArray  # (n, m) suitability, 0 where not capable
+    start_dist: IntArray  # (n, m) int64
+    task_dist: IntArray  # (m, m) int64
     width: int = 0
     first: dict[int, int] = field(default_factory=dict)  # robot row → its in-progress task, done first
     succ: list[list[int]] = field(default_factory=list)
-    order: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    order: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     def __post_init__(self) -> None:
         m = len(self.task_names)
@@ -119,18 +120,18 @@ class ScheduleProblem:
         return self.cells.tolist(), self.duration.tolist(), self.succ, [len(d) for d in self.deps]
 
     @cached_property
-    def best_score(self) -> np.ndarray:
+    def best_score(self) -> FloatArray:
         """(m,) the best suitability of any capable robot for each task."""
         return self.score.max(axis=0) if self.n else np.zeros(self.m)
 
     @cached_property
-    def nearest_trip(self) -> np.ndarray:
+    def nearest_trip(self) -> IntArray:
         """(m,) the earliest time any capable robot can be on each task's cell (from its start)."""
         big = np.where(self.capable, self.start_dist + self.ready[:, None], FAR)
         return big.min(axis=0) if self.n else np.full(self.m, FAR)
 
     @cached_property
-    def tail(self) -> np.ndarray:
+    def tail(self) -> IntArray:
         """(m,) the longest chain of durations from each task to the end of the plan, itself
         included (the "upward rank" of HEFT without travel): a critical-path priority."""
         out = self.duration.astype(np.int64).copy()
@@ -182,7 +183,7 @@ class ScheduleProblem:
         )
 
 
-def travel(grid: Grid, starts: np.ndarray, task_cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def travel(grid: Grid, starts: IntArray, task_cells: IntArray) -> tuple[IntArray, IntArray]:
     """``(start_dist (n, m), task_dist (m, m))``: exact grid distances, :data:`FAR` where a
     cell cannot be reached. One breadth-first search per distinct task cell (the grid is
     undirected, so the search from a task cell gives the distance from every start to it)."""

@@ -219,7 +219,7 @@ def parking_goals(grid: Grid, position: dict[int, Cell], goal: dict[int, Cell], 
 def plan_paths(
     grid: Grid,
     names: Sequence[str],
-    starts: Sequence[Cell],
+    starts: Sequence[Sequence[int]],
     agents: Sequence[int],
     rounds: Sequence[Sequence[Job]],
     *,

@@ -157,7 +157,7 @@ def _kick(problem: ScheduleProblem, seqs: Sequences, timing: Timing, floor: floa
     tm = timing
     for _ in range(moves):
         options = [c for c in _neighbours(problem, out, tm, critical_chain(problem, out, tm)) if _allowed(problem, c, floor)]
-        rng.shuffle(options)  # type: ignore[arg-type]
+        rng.shuffle(options)
         for cand in options[:8]:
             t2 = evaluate(problem, cand)
             if t2.feasible:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..arrays import IntArray
 from .problem import ScheduleProblem
 
 Sequences = tuple[tuple[int, ...], ...]
@@ -39,15 +40,15 @@ INFEASIBLE = 1 << 40
 class Timing:
     """The figures of one schedule (arrays by task column ``(m,)`` or by robot row ``(n,)``)."""
 
-    robot_of: np.ndarray  # (m,) the robot row doing each task
-    arrival: np.ndarray  # (m,)
-    release: np.ndarray  # (m,)
-    start: np.ndarray  # (m,)
-    end: np.ndarray  # (m,)
-    finish: np.ndarray  # (n,) when the robot's last task ends (its ready time if it has none)
-    travel: np.ndarray  # (n,) steps of travel to its tasks
-    wait: np.ndarray  # (n,) steps between arriving at a task's cell and starting it
-    work: np.ndarray  # (n,) steps of work
+    robot_of: IntArray  # (m,) the robot row doing each task
+    arrival: IntArray  # (m,)
+    release: IntArray  # (m,)
+    start: IntArray  # (m,)
+    end: IntArray  # (m,)
+    finish: IntArray  # (n,) when the robot's last task ends (its ready time if it has none)
+    travel: IntArray  # (n,) steps of travel to its tasks
+    wait: IntArray  # (n,) steps between arriving at a task's cell and starting it
+    work: IntArray  # (n,) steps of work
     makespan: int
     feasible: bool
 
