@@ -13,7 +13,7 @@ import secrets
 from datetime import timedelta
 
 from sqlalchemy import Engine, or_, update
-from sqlmodel import Session
+from sqlmodel import Session, col
 
 from app.models import ApiKey, Role, utcnow
 
@@ -41,7 +41,7 @@ def create_key(session: Session, name: str, role: str, *, commit: bool = True) -
     if role not in ROLES:
         raise ValueError(f"role: {role!r} is not one of {', '.join(ROLES)}")
     key = new_key()
-    row = ApiKey(name=name, role=role, key_hash=hash_key(key), prefix=key[: len(KEY_PREFIX) + 6])  # type: ignore[arg-type]
+    row = ApiKey(name=name, role=role, key_hash=hash_key(key), prefix=key[: len(KEY_PREFIX) + 6])
     session.add(row)
     if commit:
         session.commit()
@@ -56,9 +56,9 @@ def touch(engine: Engine, key_id: int) -> None:
     (one conditional ``UPDATE`` in its own transaction, so readers never hold a write)."""
     now = utcnow()
     with Session(engine) as session:
-        session.exec(update(ApiKey).where(  # type: ignore[call-overload]
-            ApiKey.id == key_id,
-            or_(ApiKey.last_used_at.is_(None), ApiKey.last_used_at < now - LAST_USED_RESOLUTION),  # type: ignore[union-attr]
+        session.exec(update(ApiKey).where(
+            col(ApiKey.id) == key_id,
+            or_(col(ApiKey.last_used_at).is_(None), col(ApiKey.last_used_at) < now - LAST_USED_RESOLUTION),
         ).values(last_used_at=now))
         session.commit()
 

@@ -13,13 +13,16 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
-from sqlalchemy import Engine, event
+from sqlalchemy import Engine, Table, event
 from sqlalchemy.engine import make_url
-from sqlmodel import Session, create_engine
+from sqlmodel import Session, SQLModel, create_engine
 
 from app.config import PROJECT_ROOT, Settings
+
+if TYPE_CHECKING:
+    from alembic.config import Config
 
 MIGRATIONS_DIR = PROJECT_ROOT / "migrations"
 
@@ -59,6 +62,28 @@ def engine_from_settings(settings: Settings) -> Engine:
     return create_db_engine(settings.effective_database_url, pool_size=settings.db_pool_size)
 
 
+class _Row(Protocol):
+    id: int | None
+
+
+def primary_key(value: int | None) -> int:
+    """A stored row's id: SQLModel types the ``id`` columns ``int | None``, None only before the first flush."""
+    if value is None:
+        raise ValueError("a row without its id: it was never flushed to the database")
+    return int(value)
+
+
+def row_id(row: _Row) -> int:
+    """:func:`primary_key` of ``row``."""
+    return primary_key(row.id)
+
+
+def table_of(model: type[SQLModel]) -> Table:
+    """The table of a ``table=True`` model (SQLModel sets ``__table__`` on those only, so its type does not declare it)."""
+    table: Table = model.__table__  # type: ignore[attr-defined]  # see above
+    return table
+
+
 @contextmanager
 def session_scope(engine: Engine) -> Iterator[Session]:
     """A session that commits on success and rolls back on error."""
@@ -71,7 +96,7 @@ def session_scope(engine: Engine) -> Iterator[Session]:
             raise
 
 
-def alembic_config(url: str):  # -> alembic.config.Config (imported lazily: the CLI stays fast)
+def alembic_config(url: str) -> Config:  # alembic is imported lazily: the CLI stays fast
     """The Alembic configuration of ``migrations/`` for database ``url``."""
     from alembic.config import Config
 

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, PrivateAttr, TypeAdapter, ValidationError
 from sqlalchemy import delete
-from sqlmodel import Session, select
+from sqlmodel import Session, col, select
 
 from app.engine import obstacle_grid
 from app.engine.mapf.formats import FormatError
@@ -46,6 +46,7 @@ from app.engine.profiles import (
     field_path,
     load_scenario,
 )
+from app.db import row_id
 from app.models import Robot, Site, Task, utcnow
 
 SITE_FIELDS = tuple(SiteSpec.model_fields)
@@ -66,7 +67,7 @@ class Invalid(ValueError):
         super().__init__(self.detail)
 
 
-def _rebase(errors: Iterable[dict[str, Any]], strip: Sequence[str | int], prefix: Sequence[str | int] = ()) -> list[dict[str, str]]:
+def _rebase(errors: Iterable[Mapping[str, Any]], strip: Sequence[str | int], prefix: Sequence[str | int] = ()) -> list[dict[str, str]]:
     """Format ``errors`` (pydantic dicts with ``loc``) with the prefix ``strip`` removed (and ``prefix`` put before)."""
     out = []
     for err in errors:
@@ -82,7 +83,7 @@ def clean_message(message: str) -> str:
     return message.removeprefix("Value error, ")
 
 
-def _details(details: list[Any]) -> list[dict[str, Any]]:
+def _details(details: list[Any]) -> Sequence[Mapping[str, Any]]:
     return ValidationError.from_exception_data("check", details).errors(include_url=False) if details else []
 
 
@@ -177,25 +178,25 @@ def read_site(data: Mapping[str, Any], attributes: Mapping[str, Any] | None, *, 
 
 
 def robot_spec(row: Robot, *, trusted: bool = False) -> RobotSpec:
-    data = {"name": row.name, "type": row.type, "start": tuple(row.start), "status": row.status,
+    data: dict[str, Any] = {"name": row.name, "type": row.type, "start": tuple(row.start), "status": row.status,
             "capabilities": row.capabilities, "description": row.description}
     return RobotSpec.model_construct(**data) if trusted else RobotSpec.model_validate(data)
 
 
 def task_spec(row: Task, *, trusted: bool = False) -> TaskSpec:
-    data = {"name": row.name, "type": row.type, "location": tuple(row.location), "duration": row.duration,
+    data: dict[str, Any] = {"name": row.name, "type": row.type, "location": tuple(row.location), "duration": row.duration,
             "priority": row.priority, "depends_on": list(row.depends_on), "status": row.status,
             "requirements": row.requirements, "description": row.description}
     return TaskSpec.model_construct(**data) if trusted else TaskSpec.model_validate(data)
 
 
 def robots_of(session: Session, site_id: int, *, exclude: int | None = None) -> list[Robot]:
-    stmt = select(Robot).where(Robot.site_id == site_id).order_by(Robot.id)  # type: ignore[arg-type]
+    stmt = select(Robot).where(col(Robot.site_id) == site_id).order_by(col(Robot.id))
     return [r for r in session.exec(stmt) if r.id != exclude]
 
 
 def tasks_of(session: Session, site_id: int, *, exclude: int | None = None) -> list[Task]:
-    stmt = select(Task).where(Task.site_id == site_id).order_by(Task.id)  # type: ignore[arg-type]
+    stmt = select(Task).where(col(Task.site_id) == site_id).order_by(col(Task.id))
     return [t for t in session.exec(stmt) if t.id != exclude]
 
 
@@ -226,7 +227,7 @@ def _document(site: Site, robots: Sequence[Robot], tasks: Sequence[Task], *, com
 
 def site_scenario(session: Session, site: Site) -> Scenario:
     """The site with its robots and tasks as a validated Scenario (for the worker and viewer)."""
-    doc = document(site, robots_of(session, site.id), tasks_of(session, site.id))  # type: ignore[arg-type]
+    doc = document(site, robots_of(session, row_id(site)), tasks_of(session, row_id(site)))
     return load_scenario(doc, max_grid_side=UNLIMITED)
 
 
@@ -237,7 +238,7 @@ def export_document(session: Session, site: Site) -> dict[str, Any]:
     site's rules held when each committed), so the export is made from the rows as they
     are, without validating a large site again; the obstacles of a dense site are `map` text.
     """
-    return _document(site, robots_of(session, site.id), tasks_of(session, site.id), compact=True)  # type: ignore[arg-type]
+    return _document(site, robots_of(session, row_id(site)), tasks_of(session, row_id(site)), compact=True)
 
 
 def site_public(site: Site, *, cells: bool) -> dict[str, Any]:
@@ -282,7 +283,7 @@ def new_site(body: BaseModel, *, owner_id: int | None, max_grid_side: int) -> Si
     return site
 
 
-def _fit(site: GridSite, vocab: Vocabulary, robots: Sequence[RobotSpec], tasks: Sequence[TaskSpec]) -> list[dict[str, Any]]:
+def _fit(site: GridSite, vocab: Vocabulary, robots: Sequence[RobotSpec], tasks: Sequence[TaskSpec]) -> Sequence[Mapping[str, Any]]:
     """The errors of robots and tasks on ``site`` (as :class:`~app.engine.profiles.Scenario` checks them)."""
     return _details(check_robots(site, vocab, robots) + check_tasks(site, vocab, tasks))
 
@@ -303,7 +304,7 @@ def update_site(session: Session, site: Site, body: BaseModel, *, max_grid_side:
     elif "map" in changes:  # the map gives the size, unless the change names it too
         data = {k: v for k, v in data.items() if k not in ("width", "height") or k in changes}
     scenario, grid = read_site(data, site.attributes if attributes is None else attributes, max_grid_side=max_grid_side)
-    robots, tasks = robots_of(session, site.id), tasks_of(session, site.id)  # type: ignore[arg-type]
+    robots, tasks = robots_of(session, row_id(site)), tasks_of(session, row_id(site))
     errors = _fit(GridSite.of(scenario.site, grid), scenario.vocabulary,
                   [robot_spec(r, trusted=True) for r in robots], [task_spec(t, trusted=True) for t in tasks])
     if errors:
@@ -339,13 +340,13 @@ def touch(site: Site) -> None:
     cached by the revision. The increment is done by the database (``revision = revision + 1``),
     so two concurrent changes never end at the same revision.
     """
-    site.revision = Site.revision + 1  # type: ignore[assignment, operator]
+    site.revision = Site.revision + 1
     site.updated_at = utcnow()
 
 
 def delete_site(session: Session, site: Site) -> None:
-    session.exec(delete(Task).where(Task.site_id == site.id))  # type: ignore[call-overload, arg-type]
-    session.exec(delete(Robot).where(Robot.site_id == site.id))  # type: ignore[call-overload, arg-type]
+    session.exec(delete(Task).where(col(Task.site_id) == row_id(site)))
+    session.exec(delete(Robot).where(col(Robot.site_id) == row_id(site)))
     session.delete(site)
 
 
@@ -359,11 +360,11 @@ def robot_values(spec: RobotSpec) -> dict[str, Any]:
 
 
 def robot_row(site: Site, spec: RobotSpec) -> Robot:
-    return Robot(site_id=site.id, **robot_values(spec))
+    return Robot(site_id=row_id(site), **robot_values(spec))
 
 
-def _check_new_robots(session: Session, site: Site, new: Sequence[RobotSpec], *, exclude: int | None = None) -> list[dict[str, Any]]:
-    existing = [robot_spec(r, trusted=True) for r in robots_of(session, site.id, exclude=exclude)]  # type: ignore[arg-type]
+def _check_new_robots(session: Session, site: Site, new: Sequence[RobotSpec], *, exclude: int | None = None) -> list[Mapping[str, Any]]:
+    existing = [robot_spec(r, trusted=True) for r in robots_of(session, row_id(site), exclude=exclude)]
     errors = _details(check_robots(site_spec(site), vocabulary(site), existing + list(new), offset=-len(existing)))
     return [e for e in errors if e["loc"][1] >= 0]
 
@@ -418,7 +419,7 @@ def task_values(spec: TaskSpec) -> dict[str, Any]:
 
 
 def task_row(site: Site, spec: TaskSpec) -> Task:
-    return Task(site_id=site.id, **task_values(spec))
+    return Task(site_id=row_id(site), **task_values(spec))
 
 
 def _is_cycle(err: Mapping[str, Any]) -> bool:
@@ -426,14 +427,14 @@ def _is_cycle(err: Mapping[str, Any]) -> bool:
     return len(loc) == 3 and loc[0] == "tasks" and loc[2] == "depends_on"
 
 
-def _check_new_tasks(session: Session, site: Site, new: Sequence[TaskSpec], *, exclude: int | None = None) -> list[dict[str, Any]]:
+def _check_new_tasks(session: Session, site: Site, new: Sequence[TaskSpec], *, exclude: int | None = None) -> list[Mapping[str, Any]]:
     existing = [task_spec(t, trusted=True).model_copy(update={"requirements": {}})
-                for t in tasks_of(session, site.id, exclude=exclude)]  # type: ignore[arg-type]
+                for t in tasks_of(session, row_id(site), exclude=exclude)]
     errors = _details(check_tasks(site_spec(site), vocabulary(site), existing + list(new), offset=-len(existing)))
     return [e for e in errors if e["loc"][1] >= 0 or _is_cycle(e)]
 
 
-def _single(errors: list[dict[str, Any]]) -> list[dict[str, str]]:
+def _single(errors: list[Mapping[str, Any]]) -> list[dict[str, str]]:
     out = []
     for err in errors:
         if _is_cycle(err):
@@ -474,7 +475,7 @@ def update_task(session: Session, site: Site, task: Task, body: BaseModel) -> Ta
         setattr(task, key, value)
     task.updated_at = utcnow()
     if spec.name != old_name:
-        for other in tasks_of(session, site.id, exclude=task.id):  # type: ignore[arg-type]
+        for other in tasks_of(session, row_id(site), exclude=task.id):
             if old_name in other.depends_on:
                 other.depends_on = [spec.name if d == old_name else d for d in other.depends_on]
                 other.updated_at = utcnow()
@@ -486,7 +487,7 @@ def update_task(session: Session, site: Site, task: Task, body: BaseModel) -> Ta
 
 def dependents(session: Session, site: Site, name: str) -> list[Task]:
     """Tasks of ``site`` that depend on task ``name``, directly or through others (BFS order)."""
-    tasks = tasks_of(session, site.id)  # type: ignore[arg-type]
+    tasks = tasks_of(session, row_id(site))
     found: list[Task] = []
     frontier, seen = [name], {name}
     while frontier:

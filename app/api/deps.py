@@ -133,7 +133,8 @@ AdminUser = Annotated[Principal, Depends(get_admin)]
 
 
 class _Owned(Protocol):
-    owner_id: int | None
+    @property
+    def owner_id(self) -> int | None: ...
 
 
 def visible(site: _Owned | None, user: Principal) -> bool:

@@ -51,7 +51,7 @@ def problem_body(status: int, detail: str = "", *, errors: list[dict[str, str]] 
                  title: str | None = None, type: str | None = None, instance: str | None = None) -> dict[str, Any]:
     problem = Problem(
         type=type or TYPES.get(status, "about:blank"), title=title or TITLES.get(status, "Error"), status=status,
-        detail=detail, instance=instance, errors=errors,  # type: ignore[arg-type]
+        detail=detail, instance=instance, errors=errors,
     )
     return problem.model_dump(mode="json", exclude_none=True)
 

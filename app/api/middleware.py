@@ -35,7 +35,7 @@ from datetime import UTC, timedelta
 from typing import Any
 
 from sqlalchemy.exc import IntegrityError
-from sqlmodel import Session, delete, select
+from sqlmodel import Session, col, delete, select
 from starlette.concurrency import run_in_threadpool
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -160,9 +160,9 @@ class Idempotency:
             return
         path = scope["path"]
         if not re.fullmatch(IDEMPOTENCY_KEY_PATTERN, key):
-            message = f"must be 1 to {MAX_KEY_LENGTH} visible ASCII characters (spaces only inside)"
-            await send_problem(send, 422, f"header.idempotency-key: {message}", path=path,
-                               errors=[{"field": "header.idempotency-key", "message": message}])
+            reason = f"must be 1 to {MAX_KEY_LENGTH} visible ASCII characters (spaces only inside)"
+            await send_problem(send, 422, f"header.idempotency-key: {reason}", path=path,
+                               errors=[{"field": "header.idempotency-key", "message": reason}])
             return
         if not await _authenticated(scope):
             await self.app(scope, receive, send)  # the route refuses it (401); nothing is replayed or recorded
@@ -251,7 +251,7 @@ def _withheld(answer: bytes, path: str) -> bytes:
 def _claim(engine: Any, who: str, key: str, digest: str, ttl: timedelta) -> IdempotencyRecord | None:
     """Insert an in-progress record for (who, key); or return the existing one. Forgets expired records."""
     with Session(engine, expire_on_commit=False) as session:
-        session.exec(delete(IdempotencyRecord).where(IdempotencyRecord.created_at < utcnow() - ttl))  # type: ignore[call-overload]
+        session.exec(delete(IdempotencyRecord).where(col(IdempotencyRecord.created_at) < utcnow() - ttl))
         existing = session.exec(select(IdempotencyRecord).where(IdempotencyRecord.scope == who, IdempotencyRecord.key == key)).first()
         if existing is not None and existing.status_code == IN_PROGRESS and _age(existing) > ABANDONED_AFTER:
             session.delete(existing)
@@ -276,9 +276,9 @@ def _age(record: IdempotencyRecord) -> timedelta:
 def _finish(engine: Any, who: str, key: str, status: int, content_type: str, location: str | None, body: bytes,
             keep: bool) -> None:
     with Session(engine) as session:
-        match = (IdempotencyRecord.scope == who, IdempotencyRecord.key == key)
+        match = (col(IdempotencyRecord.scope) == who, col(IdempotencyRecord.key) == key)
         if not keep:
-            session.exec(delete(IdempotencyRecord).where(*match))  # type: ignore[call-overload]
+            session.exec(delete(IdempotencyRecord).where(*match))
         else:
             record = session.exec(select(IdempotencyRecord).where(*match)).first()
             if record is not None:

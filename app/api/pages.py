@@ -18,6 +18,7 @@ from starlette.concurrency import run_in_threadpool
 
 from app.api.auth import SiteHead
 from app.api.deps import Page, request_slot
+from app.db import table_of
 
 P = TypeVar("P", bound=BaseModel)
 
@@ -25,7 +26,7 @@ P = TypeVar("P", bound=BaseModel)
 def page_of(session: Session, model: type[SQLModel], where: Sequence[ColumnElement[bool]], page: Page,
             page_model: type[P], columns: Sequence[str] | None = None) -> P:
     """A page of ``model``'s rows matching ``where`` (only ``columns``, if given) as ``page_model``."""
-    table = model.__table__  # type: ignore[attr-defined]
+    table = table_of(model)
     total = func.count().over().label("_total")
     selected = [table.c[name] for name in columns] if columns else [table]
     stmt = select(*selected, total).where(*where).order_by(table.c.id).offset(page.offset).limit(page.limit)
@@ -54,11 +55,12 @@ async def site_list_page(request: Request, kind: str, model: type[SQLModel], pag
     if body is None:
 
         def make() -> bytes:
-            where = [model.site_id == site.id]  # type: ignore[attr-defined]
+            table = table_of(model)
+            where = [table.c.site_id == site.id]
             if status is not None:
-                where.append(model.status == status)  # type: ignore[attr-defined]
+                where.append(table.c.status == status)
             if type_ is not None:
-                where.append(model.type == type_)  # type: ignore[attr-defined]
+                where.append(table.c.type == type_)
             with Session(request.app.state.engine) as session:
                 return page_of(session, model, where, page, page_model).model_dump_json().encode()
 

@@ -82,7 +82,7 @@ def bench_scenario(robots: int, side: int, obstacles: float, seed: int) -> dict[
 
 def seed_database(path: Path, snapshot: dict[str, Any], result: dict[str, Any]) -> str:
     """A migrated SQLite file holding the site of ``snapshot`` and its succeeded plan; its URL."""
-    from app.db import create_db_engine, migrate, session_scope
+    from app.db import create_db_engine, migrate, row_id, session_scope
     from app.documents import import_scenario
     from app.models import Plan, utcnow
 
@@ -93,7 +93,7 @@ def seed_database(path: Path, snapshot: dict[str, Any], result: dict[str, Any]) 
         with session_scope(engine) as session:
             site = import_scenario(session, snapshot, owner_id=None, max_grid_side=1 << 30)
             session.flush()
-            session.add(Plan(site_id=site.id, site_revision=1, status="succeeded", snapshot=snapshot, result=result,
+            session.add(Plan(site_id=row_id(site), site_revision=1, status="succeeded", snapshot=snapshot, result=result,
                              finished_at=utcnow()))
     finally:
         engine.dispose()

@@ -42,7 +42,7 @@ def create(name: str, role: str) -> None:
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 def list_(fmt: str) -> None:
     """List the keys (never the keys themselves)."""
-    from sqlmodel import select
+    from sqlmodel import col, select
 
     from app.config import get_settings
     from app.db import engine_from_settings, session_scope
@@ -51,7 +51,7 @@ def list_(fmt: str) -> None:
     ensure_schema()
     engine = engine_from_settings(get_settings())
     with session_scope(engine) as session:
-        rows = [ApiKeyPublic.model_validate(r) for r in session.exec(select(ApiKey).order_by(ApiKey.id))]  # type: ignore[arg-type]
+        rows = [ApiKeyPublic.model_validate(r) for r in session.exec(select(ApiKey).order_by(col(ApiKey.id)))]
     engine.dispose()
     if fmt == "json":
         click.echo(json.dumps([r.model_dump(mode="json") for r in rows], indent=2))

@@ -36,9 +36,10 @@ from typing import Any
 from sqlalchemy import Engine, case, select, update
 from sqlalchemy.engine import RowMapping
 
+from app.db import table_of
 from app.models import Plan, utcnow
 
-T = Plan.__table__  # type: ignore[attr-defined]
+T = table_of(Plan)
 
 
 @dataclass(frozen=True)

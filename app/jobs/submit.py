@@ -25,10 +25,11 @@ import logging
 from typing import Any
 
 from sqlalchemy import select
-from sqlmodel import Session
+from sqlmodel import Session, col
 
 from app import documents
 from app.config import Settings
+from app.db import row_id
 from app.documents import Invalid
 from app.engine.pipeline import PlanOptions
 from app.engine.replan import ReplanError, replan_scenario
@@ -59,7 +60,7 @@ def snapshot(session: Session, site: Site) -> tuple[dict[str, Any], int]:
         session.refresh(site)
         revision = site.revision
         document = documents.site_scenario(session, site).document()
-        if session.execute(select(Site.revision).where(Site.id == site.id)).scalar_one() == revision:
+        if session.execute(select(col(Site.revision)).where(col(Site.id) == site.id)).scalar_one() == revision:
             return document, revision
     raise SnapshotConflict(f"site {site.id} changed {SNAPSHOT_TRIES} times while its snapshot was read; retry")
 
@@ -91,7 +92,7 @@ def new_plan(session: Session, site: Site, owner_id: int | None, body: PlanCreat
     pairs = len(document["robots"]) * len(document["tasks"])
     options = plan_options(body.options, settings, pairs)
     now = utcnow()
-    plan = Plan(site_id=site.id, owner_id=owner_id, site_revision=revision, status="queued", stage="queued",
+    plan = Plan(site_id=row_id(site), owner_id=owner_id, site_revision=revision, status="queued", stage="queued",
                 options=options.model_dump(mode="json"), snapshot=document,
                 replan_of=replan.plan_id if replan else None, replan_at=replan.at if replan else None,
                 changes=replan.changes.model_dump(mode="json") if replan else None, replan_summary=summary,

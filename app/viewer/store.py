@@ -23,10 +23,10 @@ from typing import Any
 
 from sqlalchemy import Engine, event
 from sqlalchemy.exc import DBAPIError, SQLAlchemyError
-from sqlmodel import Session, select
+from sqlmodel import Session, col, select
 
 from app.config import Settings
-from app.db import create_db_engine
+from app.db import create_db_engine, primary_key
 from app.documents import document, robots_of, tasks_of
 from app.models import ApiKey, Plan, Site
 from app.viewer.door import Identity, KeyRow
@@ -154,17 +154,17 @@ class PlanStore:
         self._check_file()
         try:
             with self._session() as session:
-                sites = tuple(SiteEntry(int(i), n, int(r), o) for i, n, r, o in
-                              session.exec(select(Site.id, Site.name, Site.revision, Site.owner_id)  # type: ignore[call-overload]
-                                           .order_by(Site.id)))
-                rows = session.exec(select(Plan.id, Plan.site_id, Plan.finished_at, Plan.replan_of,  # type: ignore[call-overload]
-                                           Plan.replan_at)
-                                    .where(Plan.status == "succeeded").order_by(Plan.id.desc()))  # type: ignore[union-attr]
+                sites = tuple(SiteEntry(primary_key(i), n, int(r), o) for i, n, r, o in
+                              session.exec(select(col(Site.id), col(Site.name), col(Site.revision), col(Site.owner_id))
+                                           .order_by(col(Site.id))))
+                rows = session.exec(select(  # type: ignore[call-overload]  # sqlmodel types select() up to 4 columns
+                    col(Plan.id), col(Plan.site_id), col(Plan.finished_at), col(Plan.replan_of), col(Plan.replan_at))
+                                    .where(col(Plan.status) == "succeeded").order_by(col(Plan.id).desc()))
                 plans: dict[int, list[PlanEntry]] = {}
                 for pid, sid, finished, of, at in rows:
-                    plans.setdefault(int(sid), []).append(PlanEntry(int(pid), int(sid), finished, of, at))
-                keys = frozenset(int(k) for k in session.exec(select(ApiKey.id).where(  # type: ignore[call-overload]
-                    ApiKey.revoked_at.is_(None))))  # type: ignore[union-attr]
+                    plans.setdefault(int(sid), []).append(PlanEntry(primary_key(pid), int(sid), finished, of, at))
+                keys = frozenset(primary_key(k) for k in session.exec(select(col(ApiKey.id)).where(
+                    col(ApiKey.revoked_at).is_(None))))
         except SQLAlchemyError as exc:
             raise self._unavailable(exc) from None
         # SQLite may give a deleted plan's id to a new one: forget cached documents whose plan is

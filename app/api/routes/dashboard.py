@@ -14,6 +14,7 @@ from typing import Any, get_args
 from fastapi import APIRouter
 from pydantic import BaseModel, Field
 from sqlalchemy import func, select
+from sqlmodel import col
 
 from app.api.deps import CurrentUser, PageDep, SessionDep
 from app.api.errors import problem_responses
@@ -100,20 +101,21 @@ def _counts(session: Any, model: Any, ids: list[int]) -> dict[int, int]:
 @router.get("/sites", name="sites", response_model=SiteSummariesPage)
 def sites(session: SessionDep, user: CurrentUser, page: PageDep) -> Any:
     """The sites the caller may see (admins: all; managers: their own), oldest first, as summaries."""
-    where = [] if user.is_admin else [Site.owner_id == user.key_id]
+    where = [] if user.is_admin else [col(Site.owner_id) == user.key_id]
     conn = session.connection()
     total = conn.execute(select(func.count()).select_from(Site).where(*where)).scalar_one()
-    rows = conn.execute(select(Site.id, Site.name, Site.width, Site.height, Site.obstacle_count, Site.revision,
-                               Site.updated_at, Site.owner_id).where(*where).order_by(Site.id)
+    rows = conn.execute(select(col(Site.id), col(Site.name), col(Site.width), col(Site.height), col(Site.obstacle_count),
+                               col(Site.revision), col(Site.updated_at), col(Site.owner_id)).where(*where).order_by(col(Site.id))
                         .offset(page.offset).limit(page.limit)).all()
     ids = [int(r.id) for r in rows]
     robots, tasks = _counts(session, Robot, ids), _counts(session, Task, ids)
-    latest = select(func.max(Plan.id)).where(Plan.site_id.in_(ids)).group_by(Plan.site_id).scalar_subquery()
+    latest = select(func.max(Plan.id)).where(col(Plan.site_id).in_(ids)).group_by(col(Plan.site_id)).scalar_subquery()
     plans = {int(p.site_id): PlanBrief(id=p.id, status=p.status, created_at=p.created_at, finished_at=p.finished_at)
-             for p in conn.execute(select(Plan.id, Plan.site_id, Plan.status, Plan.created_at, Plan.finished_at)
-                                   .where(Plan.id.in_(latest)))} if ids else {}
+             for p in conn.execute(select(col(Plan.id), col(Plan.site_id), col(Plan.status), col(Plan.created_at),
+                                          col(Plan.finished_at)).where(col(Plan.id).in_(latest)))} if ids else {}
     owner_ids = {r.owner_id for r in rows if r.owner_id is not None}
-    owners = {int(i): n for i, n in conn.execute(select(ApiKey.id, ApiKey.name).where(ApiKey.id.in_(owner_ids)))} \
+    owners = {i: n for i, n in conn.execute(select(col(ApiKey.id), col(ApiKey.name)).where(col(ApiKey.id).in_(owner_ids)))
+              if i is not None} \
         if owner_ids else {}
     data = [SiteSummary(id=r.id, name=r.name, width=r.width, height=r.height, obstacles=r.obstacle_count,
                         robots=robots.get(r.id, 0), tasks=tasks.get(r.id, 0), revision=r.revision,

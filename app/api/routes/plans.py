@@ -33,6 +33,7 @@ from app.api.deps import (
 from app.api.errors import ProblemError, not_found, problem_responses
 from app.api.routing import PolicyRoute
 from app.config import Settings
+from app.db import row_id, table_of
 from app.jobs import lease, submit
 from app.models import (
     PLAN_FINAL_STATES,
@@ -51,7 +52,7 @@ from app.models import (
 router = APIRouter(route_class=PolicyRoute, tags=["plans"], responses=problem_responses(401, 404, 422))
 PlanId = Annotated[int, Path(ge=1, le=MAX_ID, description="Id of the plan.")]
 SUMMARY_FIELDS = tuple(PlanSummary.model_fields)
-T = Plan.__table__  # type: ignore[attr-defined]
+T = table_of(Plan)
 KEEPALIVE_S = 15.0
 SSE_EVENT = {
     "type": "object",
@@ -96,8 +97,8 @@ def create(site: SiteDep, body: PlanCreate, session: SessionDep, user: CurrentUs
     session.flush()
     answer = PlanPublic.model_validate(plan, from_attributes=True)  # made before the commit: a failure changes nothing
     session.commit()  # a plan is queued only once it is committed (a worker reads its row)
-    submit.enqueue_plan(request.app.state, settings, plan.id)  # type: ignore[arg-type]
-    response.headers["Location"] = plan_url(plan.id)  # type: ignore[arg-type]
+    submit.enqueue_plan(request.app.state, settings, row_id(plan))
+    response.headers["Location"] = plan_url(row_id(plan))
     return answer
 
 
@@ -178,7 +179,7 @@ def replay(plan: PlanDep, request: Request) -> Any:
     if plan.status != "succeeded" or plan.result is None:
         raise ProblemError(409, f"plan {plan.id} is {plan.status}: only a succeeded plan has a replay")
     cache: OrderedDict[tuple[int, str], str] = request.app.state.__dict__.setdefault("replays", OrderedDict())
-    key = (int(plan.id), str(plan.created_at))  # SQLite may give a deleted plan's id to a new one
+    key = (row_id(plan), str(plan.created_at))  # SQLite may give a deleted plan's id to a new one
     html = cache.get(key)
     if html is None:
         try:
@@ -200,9 +201,9 @@ def cancel(plan: PlanDep, session: SessionDep, request: Request, response: Respo
     """Cancel a plan: a queued one at once (200, `cancelled`), a running one at its next
     checkpoint (202, `cancel_requested`; follow the plan). A finished plan cannot be cancelled
     (409); cancelling a cancelled plan again is 200."""
-    plan_id = plan.id
+    plan_id = row_id(plan)
     session.rollback()  # end the read transaction: the change is made in its own
-    status = lease.request_cancel(request.app.state.engine, plan_id)  # type: ignore[arg-type]
+    status = lease.request_cancel(request.app.state.engine, plan_id)
     if status in ("succeeded", "failed"):
         raise ProblemError(409, f"plan {plan_id} already {status}: there is nothing to cancel")
     session.refresh(plan)

@@ -6,6 +6,7 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Response
 from fastapi.responses import JSONResponse
+from sqlmodel import col
 
 from app import documents
 from app.api.deps import (
@@ -56,9 +57,9 @@ def list_(
     name: Annotated[str | None, Query(max_length=200, description="Only sites with this name.")] = None,
 ) -> Any:
     """The sites the caller may see, oldest first; each with its obstacles' count, not the cells."""
-    where = [] if user.is_admin else [Site.owner_id == user.key_id]
+    where = [] if user.is_admin else [col(Site.owner_id) == user.key_id]
     if name is not None:
-        where.append(Site.name == name)
+        where.append(col(Site.name) == name)
     return page_of(session, Site, where, page, SitesPage, columns=tuple(SiteFields.model_fields))
 
 
