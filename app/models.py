@@ -226,8 +226,10 @@ def site_body(name: str, *, doc: str, optional: bool = False, extra: dict[str, A
 
 
 _DECLARED = (dict[str, AttributeSpec], FieldInfo(default_factory=dict, description="Attributes beyond the defaults."))
-if TYPE_CHECKING:
-    ScenarioSite = SiteCreate = SiteUpdate = profiles.SiteSpec
+if TYPE_CHECKING:  # one alias each: mypy takes a chained assignment for variables
+    ScenarioSite = profiles.SiteSpec
+    SiteCreate = profiles.SiteSpec
+    SiteUpdate = profiles.SiteSpec
 else:
     ScenarioSite = site_body("ScenarioSite", doc="The site of a scenario document. " + _SITE_DOC)
     SiteCreate = site_body("SiteCreate", doc=_SITE_DOC + " `attributes` declares attributes beyond the defaults.",
@@ -492,8 +494,11 @@ class ReplanChanges(replan.Changes):
 
     model_config = STRICT
     add_obstacles: list[JSONCell] = Field(default_factory=list, description=_CHANGES["add_obstacles"].description)
-    add_robots: list[RobotCreate] = Field(default_factory=list, description=_CHANGES["add_robots"].description)
-    add_tasks: list[TaskCreate] = Field(default_factory=list, description=_CHANGES["add_tasks"].description)
+    # the strict body models of the engine's fields (list is invariant: mypy cannot see the narrowing is safe here)
+    add_robots: list[RobotCreate] = Field(  # type: ignore[assignment]
+        default_factory=list, description=_CHANGES["add_robots"].description)
+    add_tasks: list[TaskCreate] = Field(  # type: ignore[assignment]
+        default_factory=list, description=_CHANGES["add_tasks"].description)
 
 
 class ReplanRequest(BaseModel):
@@ -507,9 +512,13 @@ class ReplanRequest(BaseModel):
     changes: ReplanChanges = Field(default_factory=ReplanChanges, description="What changed on the site since.")
 
 
-Method = Literal[tuple(DECISIONS)]  # type: ignore[valid-type]
-Generator = Literal[tuple(GENERATORS)]  # type: ignore[valid-type]
-"""The decision of a plan: ``hybrid``, ``optimal`` or one of the six voting methods."""
+if TYPE_CHECKING:  # mypy reads no Literal built at run time; pydantic reads the one below
+    Method = str
+    Generator = str
+else:
+    Method = Literal[tuple(DECISIONS)]
+    """The decision of a plan: ``hybrid``, ``optimal`` or one of the six voting methods."""
+    Generator = Literal[tuple(GENERATORS)]
 _OPTIONS = pipeline.PlanOptions.model_fields
 
 
@@ -517,10 +526,10 @@ class PlanOptions(pipeline.PlanOptions):
     """Options of a plan (the engine's :class:`~app.engine.pipeline.PlanOptions`, read strictly)."""
 
     model_config = ConfigDict(**STRICT, frozen=True)
-    method: Method = Field("hybrid", description=_OPTIONS["method"].description)  # type: ignore[assignment]
+    method: Method = Field("hybrid", description=_OPTIONS["method"].description)
     grade_bands: Annotated[tuple[float, ...], Strict(False)] = Field(
         _OPTIONS["grade_bands"].default, description=_OPTIONS["grade_bands"].description)
-    generators: Annotated[tuple[Generator, ...], Strict(False)] = Field(  # type: ignore[assignment]
+    generators: Annotated[tuple[Generator, ...], Strict(False)] = Field(
         _OPTIONS["generators"].default, description=_OPTIONS["generators"].description)
 
 
