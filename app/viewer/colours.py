@@ -40,4 +40,5 @@ def mix(colour: RGB, other: RGB, share: float) -> RGB:
     """``colour`` moved ``share`` (0..1) of the way to ``other``, per channel, rounded."""
     if not 0.0 <= share <= 1.0:
         raise ValueError(f"share {share} is not in [0, 1]")
-    return tuple(round(a + (b - a) * share) for a, b in zip(colour, other))  # type: ignore[return-value]
+    r, g, b = (round(a + (o - a) * share) for a, o in zip(colour, other))
+    return (r, g, b)

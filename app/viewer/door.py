@@ -37,13 +37,14 @@ import secrets
 import threading
 import time
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from http import HTTPStatus
 from pathlib import Path
 from urllib.parse import parse_qs, unquote, urlsplit
 
 from websockets.asyncio.client import connect
+from websockets.asyncio.connection import Connection
 from websockets.asyncio.server import ServerConnection, serve
 from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
@@ -316,18 +317,18 @@ class Door:
         await asyncio.gather(pump, return_exceptions=True)
 
 
-def _viser_protocol(_connection: ServerConnection, offered: list[Subprotocol]) -> Subprotocol | None:
+def _viser_protocol(_connection: ServerConnection, offered: Sequence[Subprotocol]) -> Subprotocol | None:
     """viser's client offers ``viser-v<version>``; the door passes it on (viser checks the version)."""
     return next((p for p in offered if p.startswith("viser-v")), None)
 
 
-async def _pump(a: ServerConnection, b: object) -> None:
+async def _pump(a: ServerConnection, b: Connection) -> None:
     """Relay messages both ways until either side closes; then close both."""
 
-    async def copy(src: object, dst: object) -> None:
+    async def copy(src: Connection, dst: Connection) -> None:
         try:
-            async for message in src:  # type: ignore[attr-defined]
-                await dst.send(message)  # type: ignore[attr-defined]
+            async for message in src:
+                await dst.send(message)
         except ConnectionClosed:
             pass
 
@@ -338,5 +339,5 @@ async def _pump(a: ServerConnection, b: object) -> None:
         for task in tasks:
             task.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
-        await b.close()  # type: ignore[attr-defined]
+        await b.close()
         await a.close()

@@ -505,7 +505,7 @@ def _check_result(scenario: Scenario, res: _Result) -> list[dict[str, str]]:
         bad_time = t < 0
         bad_time[1:] |= t[1:] <= t[:-1]
         for k in np.flatnonzero(bad_cell | bad_time)[:MAX_ERRORS]:
-            where = ("result", "paths", name, int(k))
+            where: tuple[str | int, ...] = ("result", "paths", name, int(k))
             if t[k] < 0:
                 _err(errors, where, f"time {t[k]} is negative")
             elif bad_time[k]:
@@ -565,11 +565,11 @@ def build_scene(snapshot: Mapping[str, Any], result: Mapping[str, Any] | None = 
     paths = res.paths if res else {}
 
     horizon = 0
-    for path in paths.values():
-        if path:
-            horizon = max(horizon, path[-1][2])
-    for e in schedule.values():
-        horizon = max(horizon, e.end)
+    for steps_of in paths.values():
+        if steps_of:
+            horizon = max(horizon, steps_of[-1][2])
+    for entry in schedule.values():
+        horizon = max(horizon, entry.end)
 
     n = len(scenario.robots)
     timeline = np.zeros((n, horizon + 1, 2), dtype=np.int32)
@@ -589,18 +589,18 @@ def build_scene(snapshot: Mapping[str, Any], result: Mapping[str, Any] | None = 
         moves = int(np.any(timeline[i, 1:] != timeline[i, :-1], axis=1).sum()) if horizon else 0
         colours[spec.name] = OFFLINE if spec.status == "offline" else robot_colour(i)
         own = tuple(assignment.get(spec.name, ()))
-        robots.append(RobotView(i, spec.name, spec.type, spec.status, tuple(spec.start), colours[spec.name], own,
+        robots.append(RobotView(i, spec.name, spec.type, spec.status, spec.start, colours[spec.name], own,
                                 None if own else robot_reason.get(spec.name), moves))
 
     tasks: list[TaskView] = []
-    for j, spec in enumerate(scenario.tasks):
-        robot = robot_of.get(spec.name)
-        e = schedule.get(spec.name)
+    for j, task in enumerate(scenario.tasks):
+        robot = robot_of.get(task.name)
+        e = schedule.get(task.name)
         reason = None
         if robot is None:
-            reason = task_reason.get(spec.name) or ("no plan yet" if res is None else "not assigned in this plan")
-        tasks.append(TaskView(j, spec.name, spec.type, tuple(spec.location), spec.duration, spec.priority,
-                              tuple(spec.depends_on), robot, colours[robot] if robot else UNASSIGNED,
+            reason = task_reason.get(task.name) or ("no plan yet" if res is None else "not assigned in this plan")
+        tasks.append(TaskView(j, task.name, task.type, task.location, task.duration, task.priority,
+                              tuple(task.depends_on), robot, colours[robot] if robot else UNASSIGNED,
                               e.start if e else None, e.end if e else None, e.round if e else None, reason))
     start = np.array([t.start if t.start is not None else np.inf for t in tasks], dtype=np.float64)
     end = np.array([t.end if t.end is not None else np.inf for t in tasks], dtype=np.float64)

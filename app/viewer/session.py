@@ -31,7 +31,7 @@ import logging
 import threading
 from collections.abc import Callable
 from dataclasses import replace
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol, TypeVar
 
 import viser
 
@@ -58,6 +58,14 @@ NOTHING = "—"
 HINT = "Click a robot or a task in the scene, or choose one above."
 SIGNED_OUT = ("**Not signed in.** This viewer shows each site manager their own sites: open it from the "
               "dashboard (a plan's page, *Open in the 3D viewer*).")
+
+_T = TypeVar("_T")
+
+
+def set_value(handle: viser.GuiInputHandle[_T], value: _T) -> None:
+    """Set a GUI input's value (every client sees it). viser defines the setter apart from the
+    getter, so mypy takes ``value`` for a read-only property."""
+    handle.value = value  # type: ignore[misc]  # the setter exists (see above)
 
 
 class Source(Protocol):
@@ -156,7 +164,7 @@ class ClientSession:
         labels = tuple(s.label for s in self.catalog.sites) or (NO_SITES,)
         self.site_dd.options = labels
         if self.site_id is not None and self.catalog.site(self.site_id):
-            self.site_dd.value = self._site_label(self.site_id)
+            set_value(self.site_dd, self._site_label(self.site_id))
 
     def _plans_of(self, site_id: int) -> tuple[PlanEntry, ...]:
         return tuple(self.catalog.plans.get(site_id, ()))
@@ -167,7 +175,7 @@ class ClientSession:
         if self.plan_id is not None:
             label = next((p.label for p in plans if p.id == self.plan_id), None)
             if label:
-                self.plan_dd.value = label
+                set_value(self.plan_dd, label)
 
     def _choose_initial(self) -> None:
         latest = self.catalog.latest_plan()
@@ -201,7 +209,7 @@ class ClientSession:
                 return False
             if self.scene is None:  # the first scene of this tab
                 self.options = default_options(scene)
-                self.task_labels_cb.value = self.options.task_labels
+                set_value(self.task_labels_cb, self.options.task_labels)
             self.site_id, self.plan_id, self.scene = site_id, plan_id, scene
             self.playing, self.t = False, 0.0
             if self.newer is not None and (self.newer.site_id != site_id or (plan_id or 0) >= self.newer.id):
@@ -212,13 +220,14 @@ class ClientSession:
                 self.drawing = SceneDrawing(self.client.scene, scene, self.options, t=0.0)
             self._fill_sites()
             self._fill_plans()
-            self.time_slider.value = 0
+            set_value(self.time_slider, 0)
             self.time_slider.max = max(scene.horizon, 0)
             self._show_play()
             self.summary_md.content = plan_summary(scene, title)
             self.robot_dd.options = (NOTHING, *(r.name for r in scene.robots))
             self.task_dd.options = (NOTHING, *(t.name for t in scene.tasks))
-            self.robot_dd.value = self.task_dd.value = NOTHING
+            set_value(self.robot_dd, NOTHING)
+            set_value(self.task_dd, NOTHING)
             self.details_md.content = HINT
             if reframe:
                 self._frame()
@@ -286,7 +295,7 @@ class ClientSession:
                 self.drawing.set_time(self.t)
             step = int(self.t)
             if self.time_slider.value != step:
-                self.time_slider.value = step
+                set_value(self.time_slider, step)
 
     def _on_slider(self) -> None:
         with self.lock:
@@ -317,7 +326,7 @@ class ClientSession:
                 if old.space_time != self.options.space_time:
                     self._frame()  # the column is taller than the site is wide
 
-    def select(self, kind: str, name: str) -> None:
+    def select(self, kind: Literal["robot", "task"], name: str) -> None:
         """Show the details of robot or task ``name`` (``—``: nothing)."""
         with self.lock:
             if self.scene is None:
@@ -328,10 +337,10 @@ class ClientSession:
                 if self.drawing is not None:
                     self.drawing.select(None)
                 return
-            other.value = NOTHING
+            set_value(other, NOTHING)
             mine = self.robot_dd if kind == "robot" else self.task_dd
             if mine.value != name:
-                mine.value = name
+                set_value(mine, name)
             try:
                 text = robot_details(self.scene, name) if kind == "robot" else task_details(self.scene, name)
             except KeyError as exc:
@@ -339,7 +348,7 @@ class ClientSession:
             self.details_md.content = text
             if self.drawing is not None:
                 with self.client.atomic():
-                    self.drawing.select(Selection(kind, name))  # type: ignore[arg-type]
+                    self.drawing.select(Selection(kind, name))
 
     def _sign_out(self) -> None:
         """The tab's key was revoked: it shows nothing from now on."""
