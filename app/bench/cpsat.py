@@ -57,10 +57,10 @@ def solve_cpsat(problem: ScheduleProblem, *, floor: float = 0.0, time_limit_s: f
     if m == 0:
         return CpsatResult("optimal", 0, 0, tuple(() for _ in range(n)), 0.0)
     model = cp_model.CpModel()
-    start = [model.NewIntVar(0, H, f"s{j}") for j in range(m)]
-    end = [model.NewIntVar(0, H, f"e{j}") for j in range(m)]
+    start = [model.new_int_var(0, H, f"s{j}") for j in range(m)]
+    end = [model.new_int_var(0, H, f"e{j}") for j in range(m)]
     for j in range(m):
-        model.Add(end[j] == start[j] + int(p.duration[j]))
+        model.add(end[j] == start[j] + int(p.duration[j]))
     does: dict[tuple[int, int], Any] = {}
     arcs_of: dict[int, dict[tuple[int, int], Any]] = {}
     for i in range(n):
@@ -70,52 +70,52 @@ def solve_cpsat(problem: ScheduleProblem, *, floor: float = 0.0, time_limit_s: f
         arcs: dict[tuple[int, int], Any] = {}
         depot = 0
         node = {j: k + 1 for k, j in enumerate(tasks)}
-        arcs[(depot, depot)] = model.NewBoolVar(f"idle{i}")
+        arcs[(depot, depot)] = model.new_bool_var(f"idle{i}")
         for j in tasks:
-            x = does[(i, j)] = model.NewBoolVar(f"x{i}_{j}")
-            arcs[(node[j], node[j])] = x.Not()
-            first = arcs[(depot, node[j])] = model.NewBoolVar(f"f{i}_{j}")
-            model.Add(start[j] >= int(p.ready[i]) + int(p.start_dist[i, j])).OnlyEnforceIf(first)
-            arcs[(node[j], depot)] = model.NewBoolVar(f"l{i}_{j}")
+            x = does[(i, j)] = model.new_bool_var(f"x{i}_{j}")
+            arcs[(node[j], node[j])] = x.negated()
+            first = arcs[(depot, node[j])] = model.new_bool_var(f"f{i}_{j}")
+            model.add(start[j] >= int(p.ready[i]) + int(p.start_dist[i, j])).only_enforce_if(first)
+            arcs[(node[j], depot)] = model.new_bool_var(f"l{i}_{j}")
             for k in tasks:
                 if k != j:
-                    lit = arcs[(node[j], node[k])] = model.NewBoolVar(f"a{i}_{j}_{k}")
-                    model.Add(start[k] >= end[j] + int(p.task_dist[j, k])).OnlyEnforceIf(lit)
-        model.AddCircuit([(a, b, lit) for (a, b), lit in arcs.items()])
+                    lit = arcs[(node[j], node[k])] = model.new_bool_var(f"a{i}_{j}_{k}")
+                    model.add(start[k] >= end[j] + int(p.task_dist[j, k])).only_enforce_if(lit)
+        model.add_circuit([(a, b, lit) for (a, b), lit in arcs.items()])
         arcs_of[i] = arcs
     for j in range(m):
-        model.AddExactlyOne(does[(i, j)] for i in range(n) if (i, j) in does)
+        model.add_exactly_one(does[(i, j)] for i in range(n) if (i, j) in does)
         for d in p.deps[j]:
-            model.Add(start[j] >= end[d])
+            model.add(start[j] >= end[d])
     by_cell: dict[int, list[int]] = {}
     for j, c in enumerate(p.cells.tolist()):
         by_cell.setdefault(c, []).append(j)
     for tasks in by_cell.values():
         if len(tasks) > 1:
-            model.AddNoOverlap([model.NewIntervalVar(start[j], int(p.duration[j]) + 1, end[j] + 1, f"c{j}") for j in tasks])
+            model.add_no_overlap([model.new_interval_var(start[j], int(p.duration[j]) + 1, end[j] + 1, f"c{j}") for j in tasks])
     if floor > 0:
-        model.Add(sum(int(round(1000 * float(p.score[i, j]))) * x for (i, j), x in does.items())
+        model.add(sum(int(round(1000 * float(p.score[i, j]))) * x for (i, j), x in does.items())
                   >= int(1000 * floor - 1e-6))
-    makespan = model.NewIntVar(0, H, "makespan")
-    model.AddMaxEquality(makespan, end)
-    model.Minimize(makespan)
+    makespan = model.new_int_var(0, H, "makespan")
+    model.add_max_equality(makespan, end)
+    model.minimize(makespan)
     robot_of = {j: i for i, seq in enumerate(hint) for j in seq}
     for (i, j), x in does.items():
-        model.AddHint(x, robot_of.get(j) == i)
+        model.add_hint(x, robot_of.get(j) == i)
     solver = cp_model.CpSolver()
     solver.parameters.max_time_in_seconds = float(time_limit_s)
     solver.parameters.num_search_workers = int(workers)
     solver.parameters.random_seed = int(seed)
-    code = solver.Solve(model)
+    code = solver.solve(model)
     status = {cp_model.OPTIMAL: "optimal", cp_model.FEASIBLE: "feasible", cp_model.INFEASIBLE: "infeasible"}.get(code, "unknown")
-    seconds = solver.WallTime()
+    seconds = solver.wall_time
     if status not in ("optimal", "feasible"):
-        return CpsatResult(status, None, int(solver.BestObjectiveBound()) if status == "unknown" else 0, None, seconds)
+        return CpsatResult(status, None, int(solver.best_objective_bound) if status == "unknown" else 0, None, seconds)
     seqs = []
     for i in range(n):
-        mine = [j for j in range(m) if (i, j) in does and solver.Value(does[(i, j)])]
-        seqs.append(tuple(sorted(mine, key=lambda j: solver.Value(start[j]))))
-    return CpsatResult(status, int(solver.Value(makespan)), int(solver.BestObjectiveBound()), tuple(seqs), seconds)
+        mine = [j for j in range(m) if (i, j) in does and solver.value(does[(i, j)])]
+        seqs.append(tuple(sorted(mine, key=lambda j: solver.value(start[j]))))
+    return CpsatResult(status, int(solver.value(makespan)), int(solver.best_objective_bound), tuple(seqs), seconds)
 
 
 __all__ = ["CpsatResult", "solve_cpsat"]

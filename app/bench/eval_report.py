@@ -193,7 +193,7 @@ def write_plots(out: Path, runs: Sequence[dict[str, Any]]) -> None:
     methods = list(dict.fromkeys(r["method"] + ("+llm" if r["llm"] == "on" else "") for r in runs))
     x = list(range(len(sizes)))
     soc, mk = _relative(runs, "sum_of_costs"), _relative(runs, "makespan")
-    rel = {}
+    rel: dict[tuple[Any, str], list[tuple[float | None, float | None]]] = {}
     for k, r in enumerate(runs):
         rel.setdefault((r["size"], r["method"] + ("+llm" if r["llm"] == "on" else "")), []).append((soc[k], mk[k]))
 

@@ -93,7 +93,8 @@ def command(robots: int, free_text_tasks: int, latency: float, concurrency_text:
         stage_run(1)  # warm-up: litellm's import and first connection
         base = None
         for c in levels:
-            times, report = [], {}
+            times: list[float] = []
+            report: dict[str, Any] = {}
             for _ in range(repeat):
                 server.reset(slow)
                 seconds, report = stage_run(c)

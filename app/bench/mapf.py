@@ -263,8 +263,8 @@ def command(sets, agents_text, limits_text, algos, w, ablation, ablation_agents,
                         1 for r in runs if r["solved"] and r["reference_cost"] and r["sum_of_costs"] != r["reference_cost"]
                     )
             for solver in ("libmrp-cbs", "cbsh2-rtc"):
-                refs = [reference.get(c.ref_key, {}).get(solver) for c in group]
-                refs = [r for r in refs if r is not None]
+                refs = [r for c in group
+                        if c.ref_key is not None and (r := reference.get(c.ref_key, {}).get(solver)) is not None]
                 for limit in limits:
                     row[f"{solver}_solved_{limit:g}s"] = (
                         sum(1 for r in refs if r["solved"] and r["runtime_s"] <= limit) if refs else None)
@@ -275,12 +275,12 @@ def command(sets, agents_text, limits_text, algos, w, ablation, ablation_agents,
     for n in scale:
         from app.engine.mapf.instance import load_instance
 
-        group = [("random", "first " + str(n), load_instance(mapf_dir / "movingai/random-32-32-10.map",
-                  scen=mapf_dir / "movingai/random-32-32-10-random-1.scen", agents=n))]
+        scaled = [("random", "first " + str(n), load_instance(mapf_dir / "movingai/random-32-32-10.map",
+                   scen=mapf_dir / "movingai/random-32-32-10-random-1.scen", agents=n))]
         obst = load_instance(mapf_dir / "libmrp-32x32-obst204/map_32by32_obst204_agents10_ex0.yaml").grid
-        group += [("obst204", f"seed {seed}", random_instance(obst, n, seed)) for seed in range(5)]
+        scaled += [("obst204", f"seed {seed}", random_instance(obst, n, seed)) for seed in range(5)]
         for set_name in ("random", "obst204"):
-            runs = [run(inst, "ecbs", top, w, None) for s, _, inst in group if s == set_name]
+            runs = [run(inst, "ecbs", top, w, None) for s, _, inst in scaled if s == set_name]
             report["scale"].append({
                 "set": set_name, "agents": n, "instances": len(runs),
                 **{f"ecbs_solved_{limit:g}s": sum(1 for r in runs if r["solved"] and r["runtime_s"] <= limit) for limit in limits},

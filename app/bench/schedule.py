@@ -197,7 +197,7 @@ def command(families: str, sizes: str | None, seeds: str, time_limit: float, rou
                                 cpsat_max_tasks=cpsat_max_tasks, cpsat_time_s=cpsat_time_limit, family=family,
                                 seed=seed))
             bar.advance()
-    meta = {"command": _command_line(click.get_current_context()),
+    meta: dict[str, Any] = {"command": _command_line(click.get_current_context()),
             "elapsed_s": time.perf_counter() - started, "load_before": load_before, "load_after": os.getloadavg(),
             "cpus": os.cpu_count()}
     write(out, rows, meta)

@@ -238,13 +238,13 @@ def render(rows: list[Row]) -> str:
 def ratios(rows: list[Row]) -> list[str]:
     out = []
     for queue in dict.fromkeys(r.queue for r in rows):
-        runs = {r.workers: r for r in rows if r.queue == queue and r.plans_per_min}
-        if 1 in runs and 2 in runs:
-            out.append(f"{queue}: 2 workers / 1 worker = ×{runs[2].plans_per_min / runs[1].plans_per_min:.2f} plans per minute")
-        lat = [r for r in rows if r.queue == queue and r.latency_p50_ms is not None]
-        if len(lat) == 2 and lat[0].latency_p50_ms:
+        rate = {r.workers: per_min for r in rows if r.queue == queue and (per_min := r.plans_per_min)}
+        if 1 in rate and 2 in rate:
+            out.append(f"{queue}: 2 workers / 1 worker = ×{rate[2] / rate[1]:.2f} plans per minute")
+        lat = [p50 for r in rows if r.queue == queue and (p50 := r.latency_p50_ms) is not None]
+        if len(lat) == 2 and lat[0]:
             out.append(f"{queue}: start latency p50 with huey's default polling cap / tuned = "
-                       f"×{lat[1].latency_p50_ms / lat[0].latency_p50_ms:.1f}")
+                       f"×{lat[1] / lat[0]:.1f}")
     return out
 
 

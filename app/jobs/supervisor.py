@@ -79,9 +79,9 @@ class Child:
         return self.process is not None and self.process.poll() is None
 
     def signal(self, signum: int) -> None:
-        if self.running:
+        if self.running and self.process is not None:
             try:
-                self.process.send_signal(signum)  # type: ignore[union-attr]
+                self.process.send_signal(signum)
             except ProcessLookupError:
                 pass
 
@@ -159,9 +159,9 @@ class Supervisor:
             self._pass_signals()
             if time.monotonic() >= deadline:
                 for child in self.children:
-                    if child.running:
+                    if child.running and child.process is not None:
                         log.warning("%s did not stop within %.0f s: killing it", child.name, self.stop_timeout)
-                        child.process.kill()  # type: ignore[union-attr]
+                        child.process.kill()
                 break
             time.sleep(POLL_S)
         for child in self.children:
