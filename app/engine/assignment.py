@@ -55,6 +55,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from scipy.sparse.csgraph import connected_components
 
 from .allocation import GENERATORS, Candidate, CandidateOptions, RoundProblem, generate_candidates
+from .arrays import BoolArray, FloatArray, IntArray
 from .capabilities import kind_of
 from .mapf.grid import Grid
 from .profiles import Scenario
@@ -70,7 +71,7 @@ from .voting import (
 )
 
 DECISIONS = ("hybrid", "optimal", *METHODS)
-Matcher = Callable[[RoundProblem, int], np.ndarray]
+Matcher = Callable[[RoundProblem, int], IntArray]
 
 
 class AssignOptions(BaseModel):
@@ -191,7 +192,7 @@ class AssignmentResult:
     unassigned_tasks: list[dict[str, str]]
     unassigned_robots: list[dict[str, str]]
     skipped_tasks: list[dict[str, str]]
-    scores: np.ndarray
+    scores: FloatArray
     stage_seconds: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -269,7 +270,7 @@ class AssignmentResult:
 # --------------------------------------------------------------------------- ballots
 
 
-def ballots(candidates: Sequence[Candidate], scores: np.ndarray, idle_rating: float) -> np.ndarray:
+def ballots(candidates: Sequence[Candidate], scores: FloatArray, idle_rating: float) -> FloatArray:
     """Ratings (robots + tasks, candidates) of one round (see the module docstring)."""
     n, m = scores.shape
     out = np.zeros((n + m, len(candidates)))
@@ -306,9 +307,9 @@ class Participants:
     names: list[str]
     index_of: dict[str, int]
     active: list[int]
-    rows: np.ndarray
+    rows: IntArray
     open_tasks: list[int]
-    feasible: np.ndarray
+    feasible: BoolArray
     unassigned: dict[int, str]
     skipped: list[dict[str, str]]
 
@@ -522,7 +523,7 @@ def _one_per_location(tasks: Sequence[Any], eligible: list[int]) -> tuple[list[i
 
 
 def _decide(options: AssignOptions, results: dict[str, MethodResult], hyb: HybridResult, candidates: list[Candidate],
-            adjudicator: Adjudicator | None, r: int, scenario: Scenario, A: np.ndarray, cols: np.ndarray,
+            adjudicator: Adjudicator | None, r: int, scenario: Scenario, A: IntArray, cols: IntArray,
             problem: RoundProblem) -> tuple[str, int, dict[str, Any] | None]:
     if options.method == "optimal":
         return "optimal", 0, None
@@ -549,7 +550,7 @@ def _decide(options: AssignOptions, results: dict[str, MethodResult], hyb: Hybri
 
 
 def _request(r: int, first: Candidate, second: Candidate, results: dict[str, MethodResult], hyb: HybridResult,
-             scenario: Scenario, A: np.ndarray, cols: np.ndarray, problem: RoundProblem) -> AdjudicationRequest:
+             scenario: Scenario, A: IntArray, cols: IntArray, problem: RoundProblem) -> AdjudicationRequest:
     robots, tasks = scenario.robots, scenario.tasks
 
     def summary(c: Candidate) -> dict[str, Any]:
@@ -574,7 +575,7 @@ def _request(r: int, first: Candidate, second: Candidate, results: dict[str, Met
 # --------------------------------------------------------------------------- reasons
 
 
-def closest(matrix: SuitabilityMatrix, rows: Sequence[int] | np.ndarray, cols: Sequence[int] | np.ndarray) -> list[tuple[int, int]]:
+def closest(matrix: SuitabilityMatrix, rows: Sequence[int] | IntArray, cols: Sequence[int] | IntArray) -> list[tuple[int, int]]:
     """The cells of ``rows`` × ``cols`` from the closest to passing: fewest failed hard requirements
     first, then the smallest normalised shortfall (:meth:`SuitabilityMatrix.shortfall`: how far the
     failed ones miss, by their kinds' margins), then the order of ``rows``, then of ``cols``."""
@@ -627,7 +628,7 @@ def _why_not(cell: dict[str, Any]) -> str:
     return "scores 0"
 
 
-def _robot_reason(scenario: Scenario, matrix: SuitabilityMatrix, i: int, open_tasks: list[int], feasible_row: np.ndarray,
+def _robot_reason(scenario: Scenario, matrix: SuitabilityMatrix, i: int, open_tasks: list[int], feasible_row: BoolArray,
                   taken: set[int] | dict[int, int]) -> str:
     """Why available robot ``i`` got no task: none open; it cannot reach any it could do; it meets no
     task's requirements (naming the :func:`closest` task and what it fails there); or every task it

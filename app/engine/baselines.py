@@ -13,11 +13,13 @@ from typing import Any
 
 import numpy as np
 
+from .arrays import FloatArray
+
 Pairs = list[tuple[int, int]]
 DEFAULT_EPS = 1e-3
 
 
-def _scores(scores: Any) -> np.ndarray:
+def _scores(scores: Any) -> FloatArray:
     """``scores`` as a float 2-D array; raises ValueError naming the problem."""
     try:
         matrix = np.asarray(scores, dtype=float)

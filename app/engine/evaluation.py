@@ -49,7 +49,7 @@ Pure engine code (numpy, scipy); no plotting, no I/O.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -58,7 +58,8 @@ from scipy.sparse.csgraph import connected_components
 
 from .allocation import RoundProblem, max_weight_matching
 from .archetypes import TASK_TYPES, meets_fixed
-from .assignment import Adjudicator, AssignmentResult
+from .arrays import FloatArray, IntArray
+from .assignment import Adjudicator, AssignmentResult, Matcher
 from .baselines import auction, greedy
 from .pipeline import LLMStage, PlanOptions, PlanResult, path_grid, run_plan
 from .profiles import Scenario
@@ -76,7 +77,7 @@ RANDOM_REDRAWS = 10
 # --------------------------------------------------------------------------- metrics
 
 
-def gini(values: Sequence[float] | np.ndarray) -> float:
+def gini(values: Sequence[float] | FloatArray) -> float:
     """Gini coefficient ``Σ_i Σ_j |x_i − x_j| / (2 n² mean)`` of values ≥ 0.
 
     0 for equal values (and for no values or all zeros); (n − 1) / n when one holds
@@ -163,18 +164,18 @@ def ratio_to_best_total(totals: Mapping[str, float]) -> dict[str, float]:
 # --------------------------------------------------------------------------- baseline matchers
 
 
-def _round_scores(problem: RoundProblem) -> np.ndarray:
+def _round_scores(problem: RoundProblem) -> FloatArray:
     return np.where(problem.feasible, problem.scores, 0.0)
 
 
-def _task_of(n: int, pairs: Sequence[tuple[int, int]]) -> np.ndarray:
+def _task_of(n: int, pairs: Sequence[tuple[int, int]]) -> IntArray:
     task_of = np.full(n, -1, dtype=np.int64)
     for i, j in pairs:
         task_of[i] = j
     return task_of
 
 
-def optimal_matcher(problem: RoundProblem, round_index: int) -> np.ndarray:
+def optimal_matcher(problem: RoundProblem, round_index: int) -> IntArray:
     """Jonker–Volgenant maximising the round's total suitability (feasible pairs only)."""
     return max_weight_matching(_round_scores(problem))
 
@@ -182,7 +183,7 @@ def optimal_matcher(problem: RoundProblem, round_index: int) -> np.ndarray:
 optimal_matcher.name = "optimal"  # type: ignore[attr-defined]
 
 
-def greedy_matcher(problem: RoundProblem, round_index: int) -> np.ndarray:
+def greedy_matcher(problem: RoundProblem, round_index: int) -> IntArray:
     """:func:`app.engine.baselines.greedy` on the round's scores."""
     return _task_of(problem.shape[0], greedy(_round_scores(problem)))
 
@@ -190,7 +191,7 @@ def greedy_matcher(problem: RoundProblem, round_index: int) -> np.ndarray:
 greedy_matcher.name = "greedy"  # type: ignore[attr-defined]
 
 
-def auction_matcher(problem: RoundProblem, round_index: int) -> np.ndarray:
+def auction_matcher(problem: RoundProblem, round_index: int) -> IntArray:
     """:func:`app.engine.baselines.auction` (eps = 10⁻³) on the round's scores."""
     return _task_of(problem.shape[0], auction(_round_scores(problem)))
 
@@ -212,7 +213,7 @@ class RandomVotingMatcher:
     infeasible_pairs: int = 0
     name: str = field(default="random-voting", init=False)
 
-    def __call__(self, problem: RoundProblem, round_index: int) -> np.ndarray:
+    def __call__(self, problem: RoundProblem, round_index: int) -> IntArray:
         S = _round_scores(problem)
         for draw in range(self.redraws):
             seed = int(np.random.SeedSequence([self.seed, round_index, draw]).generate_state(1)[0])
@@ -223,13 +224,13 @@ class RandomVotingMatcher:
         return np.full(problem.shape[0], -1, dtype=np.int64)
 
 
-def method_plan(method: str, seed: int) -> tuple[dict[str, Any], Callable[[RoundProblem, int], np.ndarray] | None]:
+def method_plan(method: str, seed: int) -> tuple[dict[str, Any], Matcher | None]:
     """``(PlanOptions fields, matcher or None)`` of a comparison method; ValueError if unknown."""
     if method in ("hybrid", *VOTING_METHODS):
         return {"method": method, "seed": seed}, None
     if method == "priority-optimal":
         return {"method": "optimal", "seed": seed}, None
-    matchers: dict[str, Callable[[RoundProblem, int], np.ndarray]] = {
+    matchers: dict[str, Matcher] = {
         "optimal": optimal_matcher, "greedy": greedy_matcher, "auction": auction_matcher}
     if method in matchers:
         return {"seed": seed}, matchers[method]

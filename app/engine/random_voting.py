@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .allocation import Candidate, random_candidates
+from .arrays import FloatArray
 from .voting import METHODS, VotingParams, hybrid, run_methods
 
 
@@ -31,11 +32,11 @@ class RandomVotingResult:
     rounds_with_infeasible: int = 0
     rounds: int = 0
 
-    def total(self, scores: np.ndarray) -> float:
+    def total(self, scores: FloatArray) -> float:
         return float(sum(scores[i, j] for _, i, j in self.pairs))
 
 
-def vote_over_random_candidates(scores: np.ndarray, *, method: str = "hybrid", candidates: int = 20, seed: int = 0,
+def vote_over_random_candidates(scores: FloatArray, *, method: str = "hybrid", candidates: int = 20, seed: int = 0,
                                 max_rounds: int = 1, idle_rating: float = 0.5,
                                 params: VotingParams = VotingParams()) -> RandomVotingResult:
     """The original authors' scheme on a (robots × tasks) matrix; 0 marks an infeasible pair.

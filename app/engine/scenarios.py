@@ -65,6 +65,7 @@ from .archetypes import (
     Archetype,
     meets_fixed,
 )
+from .arrays import FloatArray, IntArray
 from .mapf.grid import Grid
 from .profiles import DEFAULT_MAX_GRID_SIDE
 from .site_plan import (
@@ -359,7 +360,7 @@ class _Fleet:
     """The robots' number traits as a matrix (robots × :data:`NUMBER_TRAITS`) for the witnesses."""
 
     robots: list[dict[str, Any]]
-    traits: np.ndarray = field(init=False)
+    traits: FloatArray = field(init=False)
 
     def __post_init__(self) -> None:
         self.traits = np.array([[r["capabilities"][a] for a in NUMBER_TRAITS] for r in self.robots], dtype=float).reshape(-1, len(NUMBER_TRAITS))
@@ -369,7 +370,7 @@ class _Fleet:
         return value
 
 
-def _thresholds(rng: np.random.Generator, fleet: _Fleet, pool: np.ndarray,
+def _thresholds(rng: np.random.Generator, fleet: _Fleet, pool: IntArray,
                 targets: list[tuple[str, str, float, float]]) -> dict[str, dict[str, float | int]]:
     """Number requirements ``{attr: {"min"|"max": v}}`` for ``(attr, bound, value, step)``.
 
@@ -400,7 +401,7 @@ def _pad_cells(site: Site, bay_index: int) -> list[Cell]:
 
 
 def _work_package(rng: np.random.Generator, site: Site, stubs: list[Stub], modules: list[tuple[int, int]],
-                  fleet: _Fleet, pools: dict[str, np.ndarray], wind: float, gust: float, cell: float,
+                  fleet: _Fleet, pools: dict[str, IntArray], wind: float, gust: float, cell: float,
                   claims: _Claims) -> list[dict[str, Any]]:
     """The task entries of the stubs: location, requirements, duration, priority, description."""
     plan = site.plan

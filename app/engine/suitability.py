@@ -71,8 +71,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy.sparse import csr_matrix
 
+from .arrays import AnyFloatArray, BoolArray, FloatArray, IntArray
 from .capabilities import Arrays, CapabilityKind, Requirement, kind_of
 from .capabilities.text import UndeterminedRequirement
 from .profiles import Scenario
@@ -101,7 +103,7 @@ class MarginCurve:
         if not (0 < self.comfortable <= self.over_start < self.over_full):
             raise ValueError("need 0 < comfortable ≤ over_start < over_full")
 
-    def fit(self, h: np.ndarray) -> np.ndarray:
+    def fit(self, h: AnyFloatArray) -> AnyFloatArray:
         """The piecewise-linear curve through (0, just_meets), (comfortable, 1), (over_start, 1),
         (over_full, over_fit), flat beyond, computed in ``h``'s float type as
         ``min(1 − (1 − just_meets)·max(1 − h/comfortable, 0), max(1 − k·max(h − over_start, 0), over_fit))``
@@ -120,7 +122,7 @@ class MarginCurve:
         fall *= t(-(1.0 - self.over_fit) / (self.over_full - self.over_start))
         fall += t(1.0)
         np.maximum(fall, t(self.over_fit), out=fall)
-        fit: np.ndarray = np.minimum(rise, fall, out=rise)
+        fit: AnyFloatArray = np.minimum(rise, fall, out=rise)
         return fit
 
 
@@ -201,23 +203,23 @@ class _Block:
 
     attribute: str
     kind: CapabilityKind[Any, Any]
-    tasks: np.ndarray  # (k,) task indices
+    tasks: IntArray  # (k,) task indices
     reqs: list[Requirement]
-    hard: np.ndarray  # (k,) bool
-    weight: np.ndarray  # (k,) float
+    hard: BoolArray  # (k,)
+    weight: FloatArray  # (k,)
     arrays: Arrays
     robots: Arrays  # the robots' arrays (first axis: every robot of the scenario)
 
-    def _slices(self, rows: slice | np.ndarray, cols: slice | np.ndarray) -> tuple[Arrays, Arrays]:
+    def _slices(self, rows: slice | IntArray, cols: slice | IntArray) -> tuple[Arrays, Arrays]:
         return {k: v[cols] for k, v in self.arrays.items()}, {k: v[rows] for k, v in self.robots.items()}
 
-    def evaluate(self, rules: SuitabilityRules, rows: slice | np.ndarray = slice(None),
-                 cols: slice | np.ndarray = slice(None)) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(self, rules: SuitabilityRules, rows: slice | IntArray = slice(None),
+                 cols: slice | IntArray = slice(None)) -> tuple[AnyFloatArray, BoolArray]:
         """(fit, passed), shape (requirements ``cols``, robots ``rows``)."""
         reqs, robots = self._slices(rows, cols)
         return self.kind.evaluate(reqs, robots, rules.curve)
 
-    def margin(self, rows: slice | np.ndarray = slice(None), cols: slice | np.ndarray = slice(None)) -> np.ndarray:
+    def margin(self, rows: slice | IntArray = slice(None), cols: slice | IntArray = slice(None)) -> AnyFloatArray:
         """The kind's signed normalised margin, shape (requirements ``cols``, robots ``rows``)."""
         reqs, robots = self._slices(rows, cols)
         return self.kind.margin(reqs, robots)
@@ -257,8 +259,8 @@ class SuitabilityMatrix:
 
     SOURCES = ("rules", "fallback", "llm", "given")
 
-    def __init__(self, robots: Sequence[str], tasks: Sequence[str], scores: np.ndarray, *,
-                 undetermined: np.ndarray | None = None, source: np.ndarray | None = None,
+    def __init__(self, robots: Sequence[str], tasks: Sequence[str], scores: npt.ArrayLike, *,
+                 undetermined: BoolArray | None = None, source: npt.NDArray[np.int8] | None = None,
                  scenario: Scenario | None = None, rules: SuitabilityRules = DEFAULT_RULES,
                  _state: dict[str, Any] | None = None):
         scores = np.array(scores, dtype=np.float64)
@@ -282,7 +284,7 @@ class SuitabilityMatrix:
     # ---- construction
 
     @classmethod
-    def from_scores(cls, robots: Sequence[str], tasks: Sequence[str], scores: np.ndarray) -> SuitabilityMatrix:
+    def from_scores(cls, robots: Sequence[str], tasks: Sequence[str], scores: npt.ArrayLike) -> SuitabilityMatrix:
         """A matrix of given scores (source ``"given"``), e.g. for experiments on random matrices."""
         scores = np.asarray(scores, dtype=np.float64)
         source = np.full(scores.shape, cls.SOURCES.index("given"), dtype=np.int8)
@@ -295,16 +297,16 @@ class SuitabilityMatrix:
         return self.scores.shape
 
     @property
-    def hard_failures(self) -> np.ndarray:
+    def hard_failures(self) -> npt.NDArray[np.int16]:
         """(robots, tasks) number of hard requirements each cell fails (0 for given matrices)."""
         if "hard_failures" in self._s:
-            failures: np.ndarray = self._s["hard_failures"]
+            failures: npt.NDArray[np.int16] = self._s["hard_failures"]
             return failures
         return np.where(self.feasible, 0, 1).astype(np.int16)
 
-    def requirement_passes(self, j: int, rows: np.ndarray) -> dict[str, np.ndarray]:
+    def requirement_passes(self, j: int, rows: IntArray) -> dict[str, BoolArray]:
         """For task ``j``: each judged requirement's pass (bool array) over robots ``rows``."""
-        out: dict[str, np.ndarray] = {}
+        out: dict[str, BoolArray] = {}
         if self.scenario is None:
             return out
         for name, req in self.scenario.requirements[j].items():
@@ -315,7 +317,7 @@ class SuitabilityMatrix:
             out[name] = ok[0]
         return out
 
-    def shortfall(self, rows: Sequence[int] | np.ndarray, cols: Sequence[int] | np.ndarray) -> np.ndarray:
+    def shortfall(self, rows: Sequence[int] | IntArray, cols: Sequence[int] | IntArray) -> FloatArray:
         """How far robots ``rows`` miss tasks ``cols`` (distinct): shape (rows, cols), the sum over the
         cell's failed hard requirements of each one's normalised shortfall, ``−margin`` of its kind
         clipped to [0, 1] (1: misses wholly, e.g. not stated). 0 where no judged hard requirement

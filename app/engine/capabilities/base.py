@@ -28,9 +28,12 @@ from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar, Generic, Protocol, TypeVar
 
 import numpy as np
+import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field
 
-Arrays = dict[str, np.ndarray]
+from ..arrays import AnyFloatArray, BoolArray
+
+Arrays = dict[str, npt.NDArray[Any]]
 """Named arrays of one block: per requirement (first axis: requirements) or per robot (first axis: robots)."""
 
 BARE = "_bare"
@@ -66,7 +69,7 @@ class Curve(Protocol):
     @property
     def over_start(self) -> float: ...
 
-    def fit(self, h: np.ndarray) -> np.ndarray: ...
+    def fit(self, h: AnyFloatArray) -> AnyFloatArray: ...
 
 
 class Control(BaseModel):
@@ -186,11 +189,11 @@ class CapabilityKind(Generic[A, R]):
         the robots' normalised values, None where not stated)."""
         raise NotImplementedError
 
-    def evaluate(self, reqs: Arrays, robots: Arrays, curve: Curve) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(self, reqs: Arrays, robots: Arrays, curve: Curve) -> tuple[AnyFloatArray, BoolArray]:
         """Fit in [0, 1] (0 where failing) and pass, both of shape (requirements, robots)."""
         raise NotImplementedError
 
-    def margin(self, reqs: Arrays, robots: Arrays) -> np.ndarray:
+    def margin(self, reqs: Arrays, robots: Arrays) -> AnyFloatArray:
         """The signed normalised margin, shape (requirements, robots): ≥ 0 passes, −1 misses wholly."""
         raise NotImplementedError
 

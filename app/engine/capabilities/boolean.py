@@ -16,6 +16,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ..arrays import AnyFloatArray, BoolArray
 from .base import Arrays, AttributeBase, CapabilityKind, Curve, KindForm, Requirement, register, widget
 
 
@@ -64,11 +65,11 @@ class BooleanKind(CapabilityKind[BooleanAttribute, BooleanRequirement]):
         value = np.array([bool(v) if v is not None else False for v in values], dtype=bool)
         return {"equals": equals}, {"value": value}
 
-    def evaluate(self, reqs: Arrays, robots: Arrays, curve: Curve) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(self, reqs: Arrays, robots: Arrays, curve: Curve) -> tuple[AnyFloatArray, BoolArray]:
         ok = reqs["equals"][:, None] == robots["value"][None, :]
         return ok.astype(np.float32), ok
 
-    def margin(self, reqs: Arrays, robots: Arrays) -> np.ndarray:
+    def margin(self, reqs: Arrays, robots: Arrays) -> AnyFloatArray:
         return np.where(reqs["equals"][:, None] == robots["value"][None, :], 0.0, -1.0)
 
     def describe(self, req: BooleanRequirement) -> str:

@@ -25,8 +25,10 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
+import numpy.typing as npt
 from pydantic import Field, field_validator, model_validator
 
+from ..arrays import AnyFloatArray, BoolArray, FloatArray
 from ..units import UnitError, canonical_unit, parse_quantity, unit_from_name
 from .base import Arrays, AttributeBase, CapabilityKind, Curve, KindForm, Requirement, fmt, register, widget
 
@@ -81,7 +83,7 @@ def _range_problem(spec: NumberAttribute, x: float) -> str | None:
     return None
 
 
-def _relative(v: np.ndarray, bound: np.ndarray, present: np.ndarray, sign: float) -> np.ndarray:
+def _relative(v: npt.NDArray[np.float32], bound: FloatArray, present: BoolArray, sign: float) -> npt.NDArray[np.float32]:
     """Relative headroom (k, n), float32, of values ``v`` (1, n) to the bounds (k,) that are
     ``present`` (NaN elsewhere); negative when failing; ``sign`` −1 for a ``max``."""
     b = np.where(present, bound, 0.0)
@@ -91,7 +93,7 @@ def _relative(v: np.ndarray, bound: np.ndarray, present: np.ndarray, sign: float
     return h
 
 
-def _values(robots: Arrays) -> np.ndarray:
+def _values(robots: Arrays) -> npt.NDArray[np.float32]:
     return np.where(robots["has"], robots["value"], 0.0).astype(np.float32)[None, :]
 
 
@@ -165,10 +167,10 @@ class NumberKind(CapabilityKind[NumberAttribute, NumberRequirement]):
         value = np.array([v if v is not None else np.nan for v in values], dtype=np.float64)
         return {"lo": lo, "hi": hi}, {"value": value, "has": has}
 
-    def evaluate(self, reqs: Arrays, robots: Arrays, curve: Curve) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(self, reqs: Arrays, robots: Arrays, curve: Curve) -> tuple[AnyFloatArray, BoolArray]:
         v, has, lo, hi = _values(robots), robots["has"], reqs["lo"], reqs["hi"]
-        fit: np.ndarray | None = None
-        ok: np.ndarray | None = None
+        fit: AnyFloatArray | None = None
+        ok: BoolArray | None = None
         both = (~np.isnan(lo) & ~np.isnan(hi))[:, None]
         for bound, sign in ((lo, 1.0), (hi, -1.0)):
             present = ~np.isnan(bound)
@@ -190,7 +192,7 @@ class NumberKind(CapabilityKind[NumberAttribute, NumberRequirement]):
         fit[~ok] = 0.0
         return fit, ok
 
-    def margin(self, reqs: Arrays, robots: Arrays) -> np.ndarray:
+    def margin(self, reqs: Arrays, robots: Arrays) -> AnyFloatArray:
         v = _values(robots)
         out = np.full((len(reqs["lo"]), v.shape[1]), np.inf, dtype=np.float32)
         for bound, sign in ((reqs["lo"], 1.0), (reqs["hi"], -1.0)):

@@ -21,6 +21,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, field_validator
 
+from ..arrays import AnyFloatArray, BoolArray
 from .base import Arrays, AttributeBase, CapabilityKind, Curve, KindForm, Requirement, register, widget
 
 
@@ -106,7 +107,7 @@ class OrdinalKind(CapabilityKind[OrdinalAttribute, OrdinalRequirement]):
         level = np.array([-1 if v is None else v for v in values], dtype=np.int64)
         return {"lo": lo, "hi": hi, "steps": steps}, {"level": level}
 
-    def evaluate(self, reqs: Arrays, robots: Arrays, curve: Curve) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(self, reqs: Arrays, robots: Arrays, curve: Curve) -> tuple[AnyFloatArray, BoolArray]:
         """Bounds −1 = none; robot levels −1 = not stated."""
         lv = robots["level"][None, :]
         lo, hi = reqs["lo"][:, None], reqs["hi"][:, None]
@@ -118,7 +119,7 @@ class OrdinalKind(CapabilityKind[OrdinalAttribute, OrdinalRequirement]):
         fit = np.where(has_lo & has_hi & (lo == hi), 1.0, np.minimum(fit_lo, fit_hi))
         return np.where(ok, fit, 0.0), ok
 
-    def margin(self, reqs: Arrays, robots: Arrays) -> np.ndarray:
+    def margin(self, reqs: Arrays, robots: Arrays) -> AnyFloatArray:
         lv = robots["level"][None, :]
         lo, hi = reqs["lo"][:, None], reqs["hi"][:, None]
         steps = np.maximum(reqs["steps"], 1)[:, None]

@@ -19,7 +19,9 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
+import numpy.typing as npt
 
+from ..arrays import AnyFloatArray, BoolArray, FloatArray
 from .base import Arrays, AttributeBase, CapabilityKind, Curve, KindForm, Requirement, names, register, widget
 
 KEYS = ("all_of", "any_of", "none_of")
@@ -106,7 +108,7 @@ class SetKind(CapabilityKind[SetAttribute, SetRequirement]):
         return mats, {"member": member}
 
     @staticmethod
-    def _misses(reqs: Arrays, robots: Arrays) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _misses(reqs: Arrays, robots: Arrays) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.int32], BoolArray]:
         """Per (requirement, robot): names of all_of missing, names of none_of present, any_of unmet.
 
         One boolean pass per item (no BLAS: the item count is small and threaded matrix
@@ -125,18 +127,18 @@ class SetKind(CapabilityKind[SetAttribute, SetRequirement]):
             if any_of[:, u].any():
                 hit_any[any_of[:, u]] |= has
         wants_any = np.asarray(any_of.any(axis=1))
-        unmet_any: np.ndarray = wants_any[:, None] & ~hit_any
+        unmet_any: BoolArray = wants_any[:, None] & ~hit_any
         return missing, excluded, unmet_any
 
-    def evaluate(self, reqs: Arrays, robots: Arrays, curve: Curve) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(self, reqs: Arrays, robots: Arrays, curve: Curve) -> tuple[AnyFloatArray, BoolArray]:
         missing, excluded, unmet_any = self._misses(reqs, robots)
         ok = (missing == 0) & (excluded == 0) & ~unmet_any
         return ok.astype(np.float32), ok
 
-    def margin(self, reqs: Arrays, robots: Arrays) -> np.ndarray:
+    def margin(self, reqs: Arrays, robots: Arrays) -> AnyFloatArray:
         missing, excluded, unmet_any = self._misses(reqs, robots)
         asked = reqs["all_of"].sum(axis=1) + reqs["none_of"].sum(axis=1) + reqs["any_of"].any(axis=1)
-        share: np.ndarray = (missing + excluded + unmet_any) / np.maximum(asked, 1)[:, None]
+        share: FloatArray = (missing + excluded + unmet_any) / np.maximum(asked, 1)[:, None]
         return -share
 
     def describe(self, req: SetRequirement) -> str:

@@ -21,10 +21,13 @@ named fields (as CBSH2-RTC's ``Conflict``); its ``kind`` says which of them coun
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from typing import NamedTuple
+from typing import NamedTuple, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
+Occupancy: TypeAlias = npt.NDArray[np.int32]
+"""Each agent's cell per time step, padded on its last cell: ``(agents, steps)``."""
 VERTEX_CONFLICT, EDGE_CONFLICT, TARGET_CONFLICT, CORRIDOR_CONFLICT, RECTANGLE_CONFLICT = 0, 1, 2, 3, 4
 CONFLICT_NAMES = {VERTEX_CONFLICT: "vertex", EDGE_CONFLICT: "edge", TARGET_CONFLICT: "target",
                   CORRIDOR_CONFLICT: "corridor", RECTANGLE_CONFLICT: "rectangle"}
@@ -56,7 +59,7 @@ class Conflict(NamedTuple):
         return CONFLICT_NAMES[self.kind]
 
 
-def occupancy(paths: Sequence[Sequence[int]], width: int | None = None) -> np.ndarray:
+def occupancy(paths: Sequence[Sequence[int]], width: int | None = None) -> Occupancy:
     """The padded matrix ``(agents, width)`` of cell ids (int32)."""
     width = max(width or 0, max((len(p) for p in paths), default=1))
     occ = np.empty((len(paths), width), dtype=np.int32)
@@ -67,7 +70,7 @@ def occupancy(paths: Sequence[Sequence[int]], width: int | None = None) -> np.nd
     return occ
 
 
-def set_row(occ: np.ndarray, a: int, path: Sequence[int]) -> np.ndarray:
+def set_row(occ: Occupancy, a: int, path: Sequence[int]) -> Occupancy:
     """A copy of ``occ`` with row ``a`` replaced by ``path`` (widened if needed)."""
     width = occ.shape[1]
     n = len(path)
@@ -82,7 +85,7 @@ def set_row(occ: np.ndarray, a: int, path: Sequence[int]) -> np.ndarray:
     return out
 
 
-def conflicts_of(occ: np.ndarray, lengths: Sequence[int], a: int, against: Iterable[int] | None = None, *,
+def conflicts_of(occ: Occupancy, lengths: Sequence[int], a: int, against: Iterable[int] | None = None, *,
                  skip: Sequence[int] = ()) -> list[Conflict]:
     """Every conflict between agent ``a`` and the agents in ``against`` (default: all others but ``skip``)."""
     if against is None:
@@ -125,7 +128,7 @@ def conflicts_of(occ: np.ndarray, lengths: Sequence[int], a: int, against: Itera
     return out
 
 
-def all_conflicts(occ: np.ndarray, lengths: Sequence[int]) -> list[Conflict]:
+def all_conflicts(occ: Occupancy, lengths: Sequence[int]) -> list[Conflict]:
     """Every conflict among all agents (each pair once)."""
     n = occ.shape[0]
     out: list[Conflict] = []

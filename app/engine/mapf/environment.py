@@ -88,10 +88,10 @@ class Environment(ABC):
         """The rectangle conflict behind a vertex conflict (grids only; :mod:`.rectangle`), or None."""
         return None
 
-    def occupancy(self, paths: Sequence[Sequence[int]]) -> np.ndarray:
+    def occupancy(self, paths: Sequence[Sequence[int]]) -> _conflicts.Occupancy:
         return _conflicts.occupancy(paths)
 
-    def conflicts_of(self, occ: np.ndarray, lengths: Sequence[int], agent: int,
+    def conflicts_of(self, occ: _conflicts.Occupancy, lengths: Sequence[int], agent: int,
                      against: Iterable[int] | None = None, *, skip: Sequence[int] = ()) -> list[_conflicts.Conflict]:
         return _conflicts.conflicts_of(occ, lengths, agent, against, skip=skip)
 

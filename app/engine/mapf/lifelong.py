@@ -57,7 +57,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .grid import Grid
+from .grid import Distances, Grid
 from .reservations import Reservations
 from .sipp import SippStopped, sipp
 
@@ -235,7 +235,7 @@ class _Lifelong:
         line = self.path[r]
         return line[t] if t < len(line) else line[-1]
 
-    def heuristic(self, goal: int) -> np.ndarray:
+    def heuristic(self, goal: int) -> Distances:
         """Exact distances to ``goal`` (the grid's memo: one search per cell for the whole plan)."""
         return self.grid.distances_to(goal)
 
@@ -266,7 +266,7 @@ class _Lifelong:
         waiting = [r for r in self.waiting.get(cell, []) if self.wants(r) == cell]
         self.waiting[cell] = waiting
         if waiting:
-            r = min(waiting, key=lambda r: (self.visit(r).order, r))  # type: ignore[union-attr]  # waiting robots want a cell: a visit
+            r = min(waiting, key=lambda r: (self.visit(r).order, r))  # type: ignore[union-attr]  # wants() had a visit
             waiting.remove(r)
             self.staged.pop(r, None)
             self._set_goal(r, cell, 1)
@@ -601,7 +601,8 @@ class _Lifelong:
         t0 = self.clock()
         self.record = record = EventRecord(t, 0, self.mode if self.mode != "joint" else "cbs", 0.0)
         if first:
-            for r in sorted(self.agents, key=lambda r: (self.visit(r).order if self.visit(r) else 0.0, r)):  # type: ignore[union-attr]  # tested first
+            # (the ignore: mypy cannot see that visit(r), tested, is the same when read)
+            for r in sorted(self.agents, key=lambda r: (self.visit(r).order if self.visit(r) else 0.0, r)):  # type: ignore[union-attr]
                 self.desire(r, t)
         for r in sorted(self.stalled):
             self.seq += 1

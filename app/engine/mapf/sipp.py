@@ -27,8 +27,10 @@ import heapq
 import time
 from bisect import bisect_left
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .reservations import FOREVER, Reservations
 
@@ -42,7 +44,7 @@ class SippStopped(Exception):
 
 
 def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0: int, goal: int,
-         h: np.ndarray | Sequence[int], *, deadline: float | None = None,
+         h: npt.NDArray[np.integer[Any]] | Sequence[int], *, deadline: float | None = None,
          cancel: Callable[[], bool] | None = None, stats: dict[str, int] | None = None,
          clock: Callable[[], float] = time.perf_counter) -> list[int] | None:
     """The path of one agent from ``start`` at time ``t0`` to ``goal`` (see the module docstring).

@@ -26,7 +26,15 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from .conflicts import CORRIDOR_CONFLICT, EDGE_CONFLICT, RECTANGLE_CONFLICT, TARGET_CONFLICT, VERTEX_CONFLICT, Conflict
+from .conflicts import (
+    CORRIDOR_CONFLICT,
+    EDGE_CONFLICT,
+    RECTANGLE_CONFLICT,
+    TARGET_CONFLICT,
+    VERTEX_CONFLICT,
+    Conflict,
+    Occupancy,
+)
 from .constraints import EDGE, EVERYONE, LENGTH_GT, LENGTH_LE, POSITIVE, RANGE, VERTEX, Constraint
 from .mdd import Mdd
 
@@ -42,7 +50,7 @@ class Node:
         "npairs", "mdds", "pair_w", "depth", "serial",
     )
 
-    def __init__(self, parent: Node | None, new: tuple[Constraint, ...], paths: list[tuple[int, ...]], occ: np.ndarray,
+    def __init__(self, parent: Node | None, new: tuple[Constraint, ...], paths: list[tuple[int, ...]], occ: Occupancy,
                  g: int | None = None, lbs: list[int] | None = None):
         self.parent = parent
         self.new = new
@@ -101,7 +109,7 @@ def branches(conflict: Conflict, target_reasoning: bool, positive: int | None = 
     return [(C(VERTEX, a1, u, -1, t),), (C(VERTEX, a2, u, -1, t),)]
 
 
-def agents_to_replan(constraint: Constraint, occ: np.ndarray) -> list[int]:
+def agents_to_replan(constraint: Constraint, occ: Occupancy) -> list[int]:
     """The agents whose current path breaks ``constraint`` (``LENGTH_LE``: anyone on the cell at ≥ t;
     ``POSITIVE``: anyone else on its cells, or making the reverse move)."""
     kind, agent, cell, cell2, t = constraint
