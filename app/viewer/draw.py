@@ -117,8 +117,8 @@ class SceneDrawing:
         # browser (seconds with software WebGL), and until then the scene looked washed out.
         api.configure_environment_map(hdri=None)
         api.configure_default_lights(enabled=True, cast_shadow=False)
-        self.light: viser.HemisphereLightHandle | None = api.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255), ground_color=(170, 165, 155),
-                                              intensity=1.6)
+        self.light: viser.HemisphereLightHandle | None = api.add_light_hemisphere(
+            "/lights/sky", sky_color=(255, 255, 255), ground_color=(170, 165, 155), intensity=1.6)
         w, h = sc.site.width * c, sc.site.height * c
         self.handles["/site/ground"] = api.add_grid(
             "/site/ground", width=w, height=h, plane="xy", cell_size=c, section_size=10 * c,
