@@ -57,7 +57,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .grid import Grid
+from .grid import Distances, Grid
 from .reservations import Reservations
 from .sipp import SippStopped, sipp
 
@@ -166,7 +166,7 @@ class _Stop(Exception):
 class _Lifelong:
     """State of one lifelong plan (see the module docstring)."""
 
-    def __init__(self, grid: Grid, names: Sequence[str], starts: Sequence[Cell], agents: Sequence[int],
+    def __init__(self, grid: Grid, names: Sequence[str], starts: Sequence[Sequence[int]], agents: Sequence[int],
                  visits: dict[int, list[Visit]], *, mode: str, deadline: float, cancel: Callable[[], bool] | None,
                  clock: Callable[[], float], joint: Callable[..., Any] | None, joint_share: float = 0.5):
         self.grid = grid
@@ -235,7 +235,7 @@ class _Lifelong:
         line = self.path[r]
         return line[t] if t < len(line) else line[-1]
 
-    def heuristic(self, goal: int) -> np.ndarray:
+    def heuristic(self, goal: int) -> Distances:
         """Exact distances to ``goal`` (the grid's memo: one search per cell for the whole plan)."""
         return self.grid.distances_to(goal)
 
@@ -266,7 +266,7 @@ class _Lifelong:
         waiting = [r for r in self.waiting.get(cell, []) if self.wants(r) == cell]
         self.waiting[cell] = waiting
         if waiting:
-            r = min(waiting, key=lambda r: (self.visit(r).order, r))  # type: ignore[union-attr]
+            r = min(waiting, key=lambda r: (self.visit(r).order, r))  # type: ignore[union-attr]  # wants() had a visit
             waiting.remove(r)
             self.staged.pop(r, None)
             self._set_goal(r, cell, 1)
@@ -601,7 +601,8 @@ class _Lifelong:
         t0 = self.clock()
         self.record = record = EventRecord(t, 0, self.mode if self.mode != "joint" else "cbs", 0.0)
         if first:
-            for r in sorted(self.agents, key=lambda r: (self.visit(r).order if self.visit(r) else 0.0, r)):
+            # (the ignore: mypy cannot see that visit(r), tested, is the same when read)
+            for r in sorted(self.agents, key=lambda r: (self.visit(r).order if self.visit(r) else 0.0, r)):  # type: ignore[union-attr]
                 self.desire(r, t)
         for r in sorted(self.stalled):
             self.seq += 1
@@ -673,7 +674,7 @@ class _Lifelong:
                                f"waits for its cell {list(self.grid.xy(c)) if c is not None else None}{why}",
                                self.names[r], self.grid.xy(c) if c is not None else None)
 
-    def timelines(self, names: Sequence[str], starts: Sequence[Cell]) -> list[list[Cell]]:
+    def timelines(self, names: Sequence[str], starts: Sequence[Sequence[int]]) -> list[list[Cell]]:
         out = []
         for r in range(len(names)):
             if r in self.path:
@@ -686,7 +687,7 @@ class _Lifelong:
         return out
 
 
-def plan_lifelong(grid: Grid, names: Sequence[str], starts: Sequence[Cell], agents: Sequence[int],
+def plan_lifelong(grid: Grid, names: Sequence[str], starts: Sequence[Sequence[int]], agents: Sequence[int],
                   visits: dict[int, list[Visit]], *, mode: str = "auto", joint_max_agents: int = 50,
                   joint: Callable[..., Any] | None = None, joint_share: float = 0.5, time_limit_s: float = 60.0,
                   cancel: Callable[[], bool] | None = None, progress: Callable[[dict[str, Any]], None] | None = None,

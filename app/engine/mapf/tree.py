@@ -22,11 +22,19 @@ Branching on a :class:`~.conflicts.Conflict` with cells ``u = cell``, ``v = cell
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from .conflicts import CORRIDOR_CONFLICT, EDGE_CONFLICT, RECTANGLE_CONFLICT, TARGET_CONFLICT, VERTEX_CONFLICT, Conflict
+from .conflicts import (
+    CORRIDOR_CONFLICT,
+    EDGE_CONFLICT,
+    RECTANGLE_CONFLICT,
+    TARGET_CONFLICT,
+    VERTEX_CONFLICT,
+    Conflict,
+    Occupancy,
+)
 from .constraints import EDGE, EVERYONE, LENGTH_GT, LENGTH_LE, POSITIVE, RANGE, VERTEX, Constraint
 from .mdd import Mdd
 
@@ -42,7 +50,7 @@ class Node:
         "npairs", "mdds", "pair_w", "depth", "serial",
     )
 
-    def __init__(self, parent: Node | None, new: tuple[Constraint, ...], paths: list[tuple[int, ...]], occ: np.ndarray,
+    def __init__(self, parent: Node | None, new: tuple[Constraint, ...], paths: list[tuple[int, ...]], occ: Occupancy,
                  g: int | None = None, lbs: list[int] | None = None):
         self.parent = parent
         self.new = new
@@ -58,7 +66,7 @@ class Node:
         self.npairs = 0
         self.mdds: dict[int, Mdd] = {}
         self.pair_w: dict[tuple[int, int], int] = {}
-        self.depth = 0 if parent is None else parent.depth + 1
+        self.depth: int = 0 if parent is None else parent.depth + 1
         self.serial = 0
 
     def set_conflicts(self, conflicts: list[Conflict]) -> None:
@@ -101,7 +109,7 @@ def branches(conflict: Conflict, target_reasoning: bool, positive: int | None = 
     return [(C(VERTEX, a1, u, -1, t),), (C(VERTEX, a2, u, -1, t),)]
 
 
-def agents_to_replan(constraint: Constraint, occ: np.ndarray) -> list[int]:
+def agents_to_replan(constraint: Constraint, occ: Occupancy) -> list[int]:
     """The agents whose current path breaks ``constraint`` (``LENGTH_LE``: anyone on the cell at ≥ t;
     ``POSITIVE``: anyone else on its cells, or making the reverse move)."""
     kind, agent, cell, cell2, t = constraint
@@ -129,7 +137,7 @@ def changed_agents(constraint: Constraint, num_agents: int) -> Sequence[int]:
     return (constraint.agent,)
 
 
-def classify(conflict: Conflict, mdd_of) -> int:
+def classify(conflict: Conflict, mdd_of: Callable[[int], Mdd]) -> int:
     """Cardinal / semi-cardinal / non-cardinal from the agents' MDD singletons.
 
     A side is cardinal when every cost-optimal path of that agent is where the
@@ -143,7 +151,7 @@ def classify(conflict: Conflict, mdd_of) -> int:
     return SEMI_CARDINAL if c1 or c2 else NON_CARDINAL
 
 
-def cardinal_sides(conflict: Conflict, mdd_of) -> tuple[bool, bool]:
+def cardinal_sides(conflict: Conflict, mdd_of: Callable[[int], Mdd]) -> tuple[bool, bool]:
     """Whether the constraint on ``a1`` (resp. ``a2``) of a vertex, edge or target conflict raises its cost."""
     kind, a1, a2, u, v, t = conflict.kind, conflict.a1, conflict.a2, conflict.cell, conflict.cell2, conflict.t
     if kind == EDGE_CONFLICT:
