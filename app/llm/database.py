@@ -8,9 +8,10 @@ from sqlalchemy import Engine, inspect
 from sqlalchemy.dialects.postgresql import insert as pg_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.engine import make_url
-from sqlmodel import Session, select
+from sqlmodel import Session, col, select
 
 from app.config import Settings
+from app.db import table_of
 from app.models import LLMAnswer, utcnow
 
 from .cache import CachedAnswer
@@ -35,7 +36,7 @@ class DatabaseAnswerCache:
         keys = list(dict.fromkeys(keys))
         with Session(self.engine) as session:
             for start in range(0, len(keys), _CHUNK):
-                rows = session.exec(select(LLMAnswer).where(LLMAnswer.key.in_(keys[start:start + _CHUNK]))).all()
+                rows = session.exec(select(LLMAnswer).where(col(LLMAnswer.key).in_(keys[start:start + _CHUNK]))).all()
                 for row in rows:
                     out[row.key] = CachedAnswer(row.model, row.prompt_version, dict(row.request), dict(row.response),
                                                 row.prompt_tokens, row.completion_tokens, row.cost_usd)
@@ -49,7 +50,7 @@ class DatabaseAnswerCache:
                  "response": e.response, "prompt_tokens": e.prompt_tokens, "completion_tokens": e.completion_tokens,
                  "cost_usd": e.cost_usd, "created_at": now} for key, e in entries.items()]
         insert = pg_insert if self.engine.dialect.name == "postgresql" else sqlite_insert
-        table = LLMAnswer.__table__
+        table = table_of(LLMAnswer)
         with self.engine.begin() as conn:  # one executemany
             conn.execute(insert(table).on_conflict_do_nothing(index_elements=["key"]), rows)
 

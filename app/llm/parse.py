@@ -129,7 +129,7 @@ def parse_adjudication(text: str | None) -> tuple[tuple[str, str, float] | None,
     problems += field_problems(obj, "the reply", numbers=("confidence",))
     if problems:
         return None, problems
-    return (choice, obj["rationale"].strip()[:MAX_RATIONALE], float(obj["confidence"])), []
+    return (str(choice), str(obj["rationale"]).strip()[:MAX_RATIONALE], float(obj["confidence"])), []
 
 
 __all__ = ["MAX_RATIONALE", "Score", "field_problems", "parse_adjudication", "parse_json_object", "parse_scores"]

@@ -136,7 +136,7 @@ class LLMScorer:
         for cell, key in keys.items():
             hit = cached.get(key)
             entry = _cached_score(hit)
-            if entry is not None:
+            if entry is not None and hit is not None:
                 answers[cell] = (entry.score, self._explanation(entry, cached=True))
                 client.count("score", cache_hits=1, cost_saved_usd=hit.cost_usd or 0.0)
 
