@@ -32,6 +32,7 @@ from pydantic import BaseModel, PrivateAttr, TypeAdapter, ValidationError
 from sqlalchemy import delete
 from sqlmodel import Session, col, select
 
+from app.db import row_id
 from app.engine import obstacle_grid
 from app.engine.mapf.formats import FormatError
 from app.engine.profiles import (
@@ -46,7 +47,6 @@ from app.engine.profiles import (
     field_path,
     load_scenario,
 )
-from app.db import row_id
 from app.models import Robot, Site, Task, utcnow
 
 SITE_FIELDS = tuple(SiteSpec.model_fields)
@@ -142,7 +142,8 @@ def read_site(data: Mapping[str, Any], attributes: Mapping[str, Any] | None, *, 
     text, bitmap, cells = data.pop("map", None), data.pop("obstacle_bitmap", None), data.get("obstacles") or []
     given = [name for name, value in (("obstacles", cells), ("obstacle_bitmap", bitmap), ("map", text)) if value]
     if len(given) > 1:
-        raise Invalid([{"field": field_path((*prefix, given[1])), "message": f"give one of obstacles, obstacle_bitmap and map, not {' and '.join(given)}"}])
+        raise Invalid([{"field": field_path((*prefix, given[1])),
+                        "message": f"give one of obstacles, obstacle_bitmap and map, not {' and '.join(given)}"}])
     grid = None
     if text is not None:
         try:

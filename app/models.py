@@ -47,9 +47,9 @@ from sqlalchemy.dialects.postgresql import JSONB
 from sqlmodel import Field, SQLModel
 
 from app.engine import pipeline, profiles, replan
-from app.engine.capabilities import KINDS, AttributeBase, KindForm, KindName
 from app.engine.allocation import GENERATORS
 from app.engine.assignment import DECISIONS
+from app.engine.capabilities import KINDS, AttributeBase, KindForm, KindName
 from app.engine.profiles import AttributeSpec, Cell
 
 NAMING_CONVENTION = {

@@ -1,4 +1,4 @@
-"""The static checks of ``app/`` pass: each tool runs as CI would, from the repository root with
+"""The static checks pass (types of ``app/``, lint of the code and the tests): each tool runs as CI would, from the repository root with
 the configuration in pyproject.toml, and its report is the failure message.
 
 A check is one command in :data:`CHECKS`; another tool is one more entry there. Every command
@@ -19,6 +19,8 @@ ROOT = Path(__file__).resolve().parent.parent
 CHECKS: dict[str, list[str]] = {
     # the files, the engine's strict flags and the overrides are [tool.mypy] in pyproject.toml
     "mypy": [sys.executable, "-m", "mypy"],
+    # the rules and the line length are [tool.ruff] in pyproject.toml
+    "ruff": [sys.executable, "-m", "ruff", "check", "app", "tests", "migrations", "scripts"],
 }
 TIMEOUT_S = 600  # a cold run of mypy (no .mypy_cache) took 85 s on the 2-core machine
 

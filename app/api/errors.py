@@ -32,7 +32,8 @@ TITLES = {
 }
 TYPES = {
     401: "urn:hvbta:problem:unauthorized", 403: "urn:hvbta:problem:forbidden", 404: "urn:hvbta:problem:not-found",
-    405: "urn:hvbta:problem:method-not-allowed", 409: "urn:hvbta:problem:conflict", 413: "urn:hvbta:problem:body-too-large", 422: "urn:hvbta:problem:invalid",
+    405: "urn:hvbta:problem:method-not-allowed", 409: "urn:hvbta:problem:conflict", 413: "urn:hvbta:problem:body-too-large",
+    422: "urn:hvbta:problem:invalid",
     500: "urn:hvbta:problem:internal", 503: "urn:hvbta:problem:unavailable",
 }
 

@@ -29,12 +29,12 @@ from sqlalchemy import Engine
 from starlette.routing import compile_path
 
 from app.api import docs, errors, routes
-from app.api.routes import health
 from app.api import openapi as openapi_document
 from app.api.auth import HeadReader
 from app.api.cache import PageCache
 from app.api.methods import AllowedMethods, Dashboard
 from app.api.middleware import BodySizeLimit, CatchErrors, Idempotency
+from app.api.routes import health
 from app.config import Settings, get_settings
 from app.db import engine_from_settings
 

@@ -5,7 +5,8 @@ header listing the ones it does; ``OPTIONS`` answers with that list. The list is
 read from the OpenAPI document (the API's own description of itself), so answers
 and document agree. A literal path wins over a template that also matches it:
 ``DELETE /v1/keys/me`` is 405 (``/keys/me`` has only GET), not an attempt to revoke
-a key whose id is ``me``; and ``PATCH …/robots/bulk`` is 405, not a robot called ``bulk``. :class:`Dashboard` keeps the dashboard's static files
+a key whose id is ``me``; and ``PATCH …/robots/bulk`` is 405, not a robot called ``bulk``.
+:class:`Dashboard` keeps the dashboard's static files
 away from ``/v1``, so an unknown API path is a 404 problem, never a static page.
 """
 

@@ -25,6 +25,7 @@ between figures of the same run.
 from __future__ import annotations
 
 import asyncio
+import functools
 import gc
 import json
 import math
@@ -243,11 +244,11 @@ def bench_big_site(backend: str, http: Any, say: Callable[[str], None], sites: i
 
     for k in range(sites):
         say(f"{backend}: 2048×2048 site with 1,048,576 obstacles, {k + 1}/{sites}")
-        site = timed("create", lambda: http.post("/v1/sites", json={"name": f"big {k}", "map": text})).json()
+        site = timed("create", functools.partial(http.post, "/v1/sites", json={"name": f"big {k}", "map": text})).json()
         if k == 0:
             url = f"/v1/sites/{site['id']}"
-            timed("get", lambda: http.get(url))  # each lambda is called at once, in this iteration
-            timed("export", lambda: http.get(f"{url}/export"))
+            timed("get", functools.partial(http.get, url))
+            timed("export", functools.partial(http.get, f"{url}/export"))
     page = timed("list", lambda: http.get("/v1/sites", params={"limit": 1000}))
     if len(page.json()["data"]) < sites:
         raise click.ClickException("the list of sites is missing big sites")

@@ -271,5 +271,6 @@ def command(sizes: str, requirements: int, seed: int, repeat: int, baseline_cand
     click.echo(format_table(rows))
     click.echo("suit/assign s: median wall time; travel/cands/voting: stages of one assignment; ÷LSA: assign time over "
                "one linear_sum_assignment on the same matrix (same run); hybrid/opt: total suitability over the optimal "
-               "matcher with the same rounds; worst cand: the lowest quality of any candidate offered; hyb/bound: over robots taking up to `rounds` tasks with no round rules; "
+               "matcher with the same rounds; worst cand: the lowest quality of any candidate offered; "
+               "hyb/bound: over robots taking up to `rounds` tasks with no round rules; "
                "inf: infeasible pairs chosen; random/opt: voting over random candidates (hybrid of the six methods).")

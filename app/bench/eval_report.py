@@ -8,7 +8,8 @@
 The report leads with the **whole-run** quality (the run's total ÷ the best total of any
 compared method on the same scenario, and ÷ the best-robot bound) beside rounds, unassigned
 tasks and makespan; the **per-round ratio** (each round's total ÷ that round's own JV optimum)
-follows as the measure of each round's decision (definitions: ``app/engine/evaluation.py``). matplotlib is imported here, lazily, with the Agg backend.
+follows as the measure of each round's decision (definitions: ``app/engine/evaluation.py``).
+matplotlib is imported here, lazily, with the Agg backend.
 """
 
 from __future__ import annotations
@@ -317,7 +318,8 @@ def report(runs: Sequence[dict[str, Any]], llm_rows: Sequence[dict[str, Any]], m
         (f"- sizes (robots x tasks): {', '.join(meta['sizes'])}; scenario seeds: {', '.join(map(str, meta['seeds']))} "
         f"(the same seed seeds the perturbed candidates and random voting); layout `{meta['layout']}`; "
         f"free-text share {meta['free_text_share']:g}"),
-        f"- path stage: `{meta['planner']}`, {meta['time_limit_s']:g} s per plan (shared by the rounds; a round that times out tries ECBS(1.2), then 1.8 and 3.6: docs/pipeline.md)",
+        f"- path stage: `{meta['planner']}`, {meta['time_limit_s']:g} s per plan (shared by the rounds; "
+        "a round that times out tries ECBS(1.2), then 1.8 and 3.6: docs/pipeline.md)",
         (f"- machine: {meta['cpus']} CPUs, Python {meta['python']} on {meta['platform']}, load average {load} before and "
         f"{load_after} after; wall time {meta['elapsed_s']:.0f} s"),
         "- files: [`runs.csv`](runs.csv) (every plan), "

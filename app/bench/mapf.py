@@ -192,14 +192,16 @@ def _floats(text: str, what: str) -> list[float]:
 @click.option("--sets", default="obst204,random", show_default=True,
               help="Instance sets: obst204, random (with reference figures), empty, room (seeded, without).")
 @click.option("--agents", "agents_text", default="10,20,30,40,50,60", show_default=True, help="Agent counts.")
-@click.option("--limits", "limits_text", default="5,30", show_default=True, help="Time limits in seconds (counted from one run at the largest).")
+@click.option("--limits", "limits_text", default="5,30", show_default=True,
+              help="Time limits in seconds (counted from one run at the largest).")
 @click.option("--algos", default="cbs,ecbs", show_default=True, help="cbs, ecbs.")
 @click.option("--w", "w", type=click.FloatRange(min=1.0), default=1.2, show_default=True, help="ECBS weight.")
 @click.option("--ablation", is_flag=True, help="Also run CBS with each improvement off on --ablation-agents.")
 @click.option("--ablation-agents", default="40,50", show_default=True, help="Agent counts of the ablation.")
 @click.option("--ablation-sets", default="", help="Sets of the ablation (default: --sets).")
 @click.option("--ablation-limit", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True)
-@click.option("--scale", "scale_text", default="", help="ECBS rows at these agent counts (e.g. 100): random scen + 5 seeded obst204 instances.")
+@click.option("--scale", "scale_text", default="",
+              help="ECBS rows at these agent counts (e.g. 100): random scen + 5 seeded obst204 instances.")
 @click.option("--cat", "cat_compare", is_flag=True,
               help="Also compare the incremental conflict-avoidance table with rebuilding it at every node (CBS).")
 @click.option("--cat-agents", default="40,50", show_default=True, help="Agent counts of the --cat comparison.")
@@ -384,7 +386,8 @@ def _print_tables(report: dict, limits: list[float], algos: list[str], w: float,
             if r.get(f"{algo}_invalid"):
                 checks.append(f"{r['set']} {r['agents']}: {r[f'{algo}_invalid']} invalid {algo} schedule(s)")
     ecbs_ratios = [r["ecbs_cost_over_ref_max"] for r in report["rows"] if r.get("ecbs_cost_over_ref_max")]
-    click.echo("checks: " + ("; ".join(checks) if checks else "every CBS cost equals the reference where there is one; every schedule valid")
+    click.echo("checks: " + ("; ".join(checks) if checks
+                             else "every CBS cost equals the reference where there is one; every schedule valid")
                + (f"; ECBS cost / optimal ≤ {max(ecbs_ratios):.3f}" if ecbs_ratios else ""))
     if report["scale"]:
         click.echo("")

@@ -106,7 +106,7 @@ def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for family in dict.fromkeys(r["family"] for r in rows):
         mine = [r for r in rows if r["family"] == family]
 
-        def vals(key: str) -> list[float]:
+        def vals(key: str, mine: list[dict[str, Any]] = mine) -> list[float]:
             return [r[key] for r in mine if isinstance(r.get(key), (int, float))]
 
         vd, vr, fit, vc, vb = vals("vs_dispatcher"), vals("vs_rounds"), vals("fit_vs_rounds"), vals("vs_cpsat"), vals("vs_bound")

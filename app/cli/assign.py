@@ -11,7 +11,8 @@ import click
 
 from app.cli.inputs import options_from, scenario_from_file
 from app.cli.paths import OutputFile
-from app.engine.assignment import DECISIONS, AssignmentResult, AssignOptions, assign as run_assign
+from app.engine.assignment import DECISIONS, AssignmentResult, AssignOptions
+from app.engine.assignment import assign as run_assign
 from app.engine.suitability import SuitabilityMatrix, compute_suitability
 from app.engine.voting import ranking_text
 

@@ -226,7 +226,8 @@ class SiteSpec(BaseModel):
             seen: set[Cell] = set()
             for k, cell in enumerate(self.obstacles):
                 if not self.in_bounds(cell):
-                    errors.append(_error(("obstacles", k), f"obstacle {list(cell)} is outside the {self.width}×{self.height} grid", list(cell)))
+                    errors.append(_error(("obstacles", k), f"obstacle {list(cell)} is outside the {self.width}×{self.height} grid",
+                                         list(cell)))
                 seen.add(cell)
                 if len(errors) >= 20:
                     break
@@ -420,7 +421,8 @@ def check_robots(site: SiteSpec, vocab: Vocabulary, robots: Sequence[RobotSpec],
         if problem:
             errors.append(_error(at + ("start",), f"robot '{robot.name}': start {problem}", list(robot.start)))
         elif robot.start in starts:
-            errors.append(_error(at + ("start",), f"robot '{robot.name}': start {list(robot.start)} is taken by robot '{starts[robot.start]}'", list(robot.start)))
+            errors.append(_error(at + ("start",), f"robot '{robot.name}': start {list(robot.start)} is taken by robot "
+                                 f"'{starts[robot.start]}'", list(robot.start)))
         else:
             starts[robot.start] = robot.name
         for attr, value in robot.capabilities.items():
@@ -431,7 +433,8 @@ def check_robots(site: SiteSpec, vocab: Vocabulary, robots: Sequence[RobotSpec],
     return errors
 
 
-def check_tasks(site: SiteSpec, vocab: Vocabulary, tasks: Sequence[TaskSpec], offset: int = 0, known: Iterable[str] = ()) -> list[InitErrorDetails]:
+def check_tasks(site: SiteSpec, vocab: Vocabulary, tasks: Sequence[TaskSpec], offset: int = 0,
+                known: Iterable[str] = ()) -> list[InitErrorDetails]:
     """Errors of ``tasks`` on ``site``; ``known`` names further tasks ``depends_on`` may use."""
     errors: list[InitErrorDetails] = []
     names: dict[str, int] = {}
@@ -455,7 +458,8 @@ def check_tasks(site: SiteSpec, vocab: Vocabulary, tasks: Sequence[TaskSpec], of
             if dep == task.name:
                 errors.append(_error(("tasks", offset + i, "depends_on", k), f"task '{task.name}' depends on itself", dep))
             elif dep not in all_names:
-                errors.append(_error(("tasks", offset + i, "depends_on", k), f"task '{task.name}' depends on '{dep}', which is not a task of this site", dep))
+                errors.append(_error(("tasks", offset + i, "depends_on", k),
+                                     f"task '{task.name}' depends on '{dep}', which is not a task of this site", dep))
         graph[task.name] = list(task.depends_on)
     cycle = dependency_cycle(graph)
     if cycle:

@@ -363,7 +363,8 @@ class _Fleet:
     traits: FloatArray = field(init=False)
 
     def __post_init__(self) -> None:
-        self.traits = np.array([[r["capabilities"][a] for a in NUMBER_TRAITS] for r in self.robots], dtype=float).reshape(-1, len(NUMBER_TRAITS))
+        self.traits = np.array([[r["capabilities"][a] for a in NUMBER_TRAITS] for r in self.robots],
+                               dtype=float).reshape(-1, len(NUMBER_TRAITS))
 
     def value(self, robot: int, attr: str) -> float | int:
         value: float | int = self.robots[robot]["capabilities"][attr]
@@ -405,14 +406,16 @@ def _work_package(rng: np.random.Generator, site: Site, stubs: list[Stub], modul
                   claims: _Claims) -> list[dict[str, Any]]:
     """The task entries of the stubs: location, requirements, duration, priority, description."""
     plan = site.plan
-    payload_cap = [max(fleet.value(int(i), "payload_kg") for i in pools[k]) for k in ("transport_module", "place_floor_module") if len(pools[k])]
+    payload_cap = [max(fleet.value(int(i), "payload_kg") for i in pools[k])
+                   for k in ("transport_module", "place_floor_module") if len(pools[k])]
     mass = [min([_draw(rng, 2500, 8000, 100)] + payload_cap) for _ in modules]
     tasks = []
     for stub in stubs:
         t = TASK_TYPES[stub.kind]
         bay = plan.bays[stub.bay]
         cells = bay.cells_by_centre()
-        fields: dict[str, Any] = {"bay": bay.name, "storey": stub.level + 1, "module": f"M{stub.module + 1:03d}", "wall": f"W{stub.wall + 1}"}
+        fields: dict[str, Any] = {"bay": bay.name, "storey": stub.level + 1, "module": f"M{stub.module + 1:03d}",
+                                  "wall": f"W{stub.wall + 1}"}
         targets: list[tuple[str, str, float, float]]
         text = t.text
         if stub.kind == "site_survey":
@@ -451,7 +454,8 @@ def _work_package(rng: np.random.Generator, site: Site, stubs: list[Stub], modul
             fields["onto"] = "the foundation anchors" if stub.level == 0 else "the module below"
         elif stub.kind == "weld_joint":
             west = plan.bays[modules[stub.partner][0]]
-            loc = claims.claim([c for c in cells if c[0] == bay.rect.x] + [c for c in west.cells_by_centre() if c[0] == west.rect.x + west.rect.w - 1] + cells)
+            west_edge = [c for c in west.cells_by_centre() if c[0] == west.rect.x + west.rect.w - 1]
+            loc = claims.claim([c for c in cells if c[0] == bay.rect.x] + west_edge + cells)
             targets = [("precision_mm", "max", _draw(rng, 1.0, 2.0, 0.1), 0.1), ("max_wind_m_s", "min", wind, 0.5)]
             fields["partner"] = f"M{stub.partner + 1:03d}"
         else:  # inspect
@@ -532,7 +536,8 @@ def generate(robots: int, tasks: int, seed: int, layout: str = "block", **knobs:
     rng = np.random.default_rng(int(seed))
 
     fleet = _fleet(rng, robots)
-    pools = {k: np.array([i for i, r in enumerate(fleet) if meets_fixed(r["capabilities"], t.fixed)], dtype=int) for k, t in TASK_TYPES.items()}
+    pools = {k: np.array([i for i, r in enumerate(fleet) if meets_fixed(r["capabilities"], t.fixed)], dtype=int)
+             for k, t in TASK_TYPES.items()}
     available = {k for k, pool in pools.items() if len(pool)}
     if kn.work_package == "chains":
         available &= CHAIN_TYPES

@@ -436,7 +436,8 @@ class SuitabilityMatrix:
             if not (isinstance(value, tuple) and len(value) == 2):
                 raise ValueError(f"{where}: expected (score, explanation)")
             score, explanation = value
-            if isinstance(score, bool) or not isinstance(score, (int, float, np.floating)) or not math.isfinite(score) or not 0 <= score <= 1:
+            if (isinstance(score, bool) or not isinstance(score, (int, float, np.floating)) or not math.isfinite(score)
+                    or not 0 <= score <= 1):
                 raise ValueError(f"{where}: score must be a number in [0, 1], got {score!r}")
             if isinstance(explanation, str):
                 explanation = {"rationale": explanation}

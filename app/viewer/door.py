@@ -298,7 +298,7 @@ class Door:
             try:
                 upstream = await connect(f"ws://127.0.0.1:{self.upstream_port}", subprotocols=protocols,
                                          compression=None, max_size=MAX_MESSAGE, open_timeout=HANDOFF_SECONDS)
-            except (OSError, asyncio.TimeoutError) as exc:
+            except (TimeoutError, OSError) as exc:
                 log.warning("viewer: cannot reach viser: %s", exc)
                 await browser.close(1011, "the viewer is not ready")
                 return

@@ -12,13 +12,12 @@ from pathlib import Path
 
 import httpx
 import pytest
-
-from app.db import head_revision
 import yaml
 from click.testing import CliRunner
 
 from app.cli import main
 from app.config import get_settings
+from app.db import head_revision
 from tests.conftest import ROOT, wait_until
 
 

@@ -125,7 +125,8 @@ def test_data_table_filters_sorts_and_pages(ui: Ui, server: Server):
       const {DataTable} = await import('/js/table.js');
       const items = Array.from({length: 60}, (_, k) => ({name: `T${k + 1}`, duration: (k * 7) % 11}));
       const table = new DataTable({label: 'Tasks', noun: 'tasks', pageSize: 25,
-        columns: [{key: 'name', label: 'Name', value: (t) => t.name}, {key: 'duration', label: 'Duration', value: (t) => t.duration, num: true}]});
+        columns: [{key: 'name', label: 'Name', value: (t) => t.name},
+                  {key: 'duration', label: 'Duration', value: (t) => t.duration, num: true}]});
       document.body.append(table.element);
       table.set(items);
       const rows = () => [...table.body.querySelectorAll('tr')].map((r) => r.firstChild.textContent);

@@ -30,7 +30,8 @@ def test_table_1_through_hvbta_plan(runner):
     check_plan(doc, sc)  # joined paths pass the validator, schedule consistent
     assert doc["assignment"] == {"A": ["Place Wall Panel"], "C": ["Transport Module"]}
     assert doc["unassigned_robots"][0]["robot"] == "B"
-    assert doc["unassigned_robots"][0]["reason"].startswith("meets no task's requirements (closest: 'Place Wall Panel': fails payload_kg 100 kg, needs ≥ 400 kg")
+    assert doc["unassigned_robots"][0]["reason"].startswith(
+        "meets no task's requirements (closest: 'Place Wall Panel': fails payload_kg 100 kg, needs ≥ 400 kg")
     assert {s["task"]: s["robot"] for s in doc["schedule"]} == {"Place Wall Panel": "A", "Transport Module": "C"}
     paths = {name: [(x, y) for x, y, _ in p] for name, p in doc["paths"].items()}
     grid = Grid.from_site(sc.site)

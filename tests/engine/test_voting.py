@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from app.engine.voting import (
-    average_ranks,
     METHODS,
     VotingParams,
     approval,
+    average_ranks,
     borda,
     condorcet,
     cumulative,
@@ -147,7 +147,7 @@ def _weak_orders(r: np.ndarray) -> list[dict[int, int]]:
 
 def test_against_pref_voting_on_random_ballots(pv):
     rng = np.random.default_rng(7)
-    for trial in range(12):
+    for _ in range(12):
         V, m = int(rng.integers(3, 12)), int(rng.integers(2, 6))
         r = np.round(rng.random((V, m)), 1)  # one decimal: plenty of ties
         tb = np.zeros(m)

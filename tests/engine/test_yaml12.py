@@ -19,7 +19,6 @@ from app.engine import yaml12
 from app.engine.mapf.instance import load_instance
 from app.engine.profiles import load_scenario, read_scenario_file
 from app.engine.scenarios import generate
-from tests.conftest import TABLE_1
 
 CORE = [  # (plain scalar, YAML 1.2 core value, what PyYAML's YAML 1.1 safe_load made of it)
     ("NO", "NO", False),

@@ -9,8 +9,8 @@ from huey import RedisHuey, SqliteHuey
 from pydantic import ValidationError
 
 from app.config import Settings
-from app.jobs.queue import QueueError, consumer_options, describe, make_queue, queue_file
 from app.jobs.healthcheck import health_file
+from app.jobs.queue import QueueError, consumer_options, describe, make_queue, queue_file
 
 
 def test_the_embedded_queue_is_a_sqlite_file_in_the_data_directory(tmp_path: Path):

@@ -171,7 +171,10 @@ def test_task_labels_start_hidden_on_a_site_with_many_tasks():
 def test_pick_selects_the_robot_hit_then_the_task_or_robot_on_the_ground_cell():
     scene = build_scene(small_site(), small_result())
     down = (0.0, 0.0, -1.0)
-    above = lambda cell: (*scene.world([cell])[0, :2], 10.0)
+
+    def above(cell):
+        return (*scene.world([cell])[0, :2], 10.0)
+
     assert scene.pick(above((0, 0)), down, 0).name == "r"  # through r's sphere
     assert scene.pick(above((2, 0)), down, 0).name == "T"  # T's pad; r is not there yet
     assert scene.pick(above((2, 0)), down, 4).name == "r"  # now r works on T: its sphere is hit first

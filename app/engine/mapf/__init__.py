@@ -22,7 +22,8 @@ _EXPORTS = {
     "Environment": "environment", "GraphEnvironment": "environment", "GridEnvironment": "environment",
     "FormatError": "formats", "parse_movingai_map": "formats", "Grid": "grid",
     "MapfInputError": "instance", "MapfInstance": "instance", "check_agents": "instance", "load_instance": "instance",
-    "MapfResult": "result", "STATUSES": "result", "MapfProblem": "solver", "prepare": "solver", "solve": "solver", "Validation": "validate", "validate_paths": "validate",
+    "MapfResult": "result", "STATUSES": "result", "MapfProblem": "solver", "prepare": "solver", "solve": "solver",
+    "Validation": "validate", "validate_paths": "validate",
 }
 __all__ = sorted(_EXPORTS)
 

@@ -24,9 +24,9 @@ import numpy as np
 import numpy.typing as npt
 
 from . import conflicts as _conflicts
+from .avoidance import AvoidanceTable, ConflictAvoidance
 from .constraints import EVERYONE, NO_LIMIT, Constraint, ConstraintTable, build_table
 from .grid import Grid
-from .avoidance import AvoidanceTable, ConflictAvoidance
 from .lowlevel import Budget, earliest_arrival, landmark_reach, space_time_search
 from .mdd import Mdd, MddConstraint, build_mdd, dependent, replan_in_mdd
 from .rectangle import rectangle_conflict

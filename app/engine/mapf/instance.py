@@ -82,7 +82,8 @@ def check_agents(
                 what = "start on" if key == "starts" else "have the same goal"
                 raise MapfInputError(
                     f"{key}[{k}]{label(k)}: agents {j} and {k} both {what} {list(cell)}; "
-                    + ("two agents cannot share a start" if key == "starts" else "two agents cannot share a goal (both would have to stay there)")
+                    + ("two agents cannot share a start" if key == "starts"
+                       else "two agents cannot share a goal (both would have to stay there)")
                 )
             seen[cell] = k
             out[key].append(cell)

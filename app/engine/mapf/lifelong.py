@@ -194,7 +194,8 @@ class _Lifelong:
         self.clear_done = True
         self.detours = True  # asking waiting robots to step aside for a long detour (off when time runs short)
         self.degraded: str | None = None
-        self.counts = {"searches": 0, "no_path": 0, "detours": 0}  # a robot done with its work leaves a busy spot (measured: half the path time at 1,000 robots)
+        # a robot done with its work leaves a busy spot (measured: half the path time at 1,000 robots)
+        self.counts = {"searches": 0, "no_path": 0, "detours": 0}
         self.waiting: dict[int, list[int]] = {}
         self.table = Reservations()
         for r in self.agents:

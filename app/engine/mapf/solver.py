@@ -28,10 +28,9 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
-
 from dataclasses import dataclass, field
 from numbers import Integral
+from typing import Any
 
 from .cbs import CBS, CbsOptions, PairMemo
 from .ecbs import ECBS

@@ -61,7 +61,7 @@ def test_incremental_updates_equal_counts_from_scratch(monkeypatch, seed, dense_
     goals = [int(g) for g in rng.permutation(size)[:n]]
     table = AvoidanceTable(size, goals)
     paths: list = [None] * n
-    for step in range(30):
+    for _ in range(30):
         if rng.random() < 0.6:  # one row changes (a child re-plans one agent)
             a = int(rng.integers(n))
             paths[a] = None if rng.random() < 0.1 else random_path(rng, size, goals[a], int(rng.integers(1, 9)))
@@ -75,7 +75,7 @@ def test_incremental_updates_equal_counts_from_scratch(monkeypatch, seed, dense_
 
 def test_the_rebuilding_baseline_agrees():
     rng = np.random.default_rng(7)
-    size, n = 5, 4
+    size = 5
     goals = [0, 1, 2, 3]
     fast, slow = AvoidanceTable(size, goals), AvoidanceTable(size, goals, incremental=False)
     paths = [random_path(rng, size, g, 4) for g in goals]

@@ -236,7 +236,8 @@ def test_solve_refuses_a_schedule_in_a_missing_directory_before_solving(files, m
 
 def test_a_yaml_schedule_quotes_agent_names_yaml_would_misread(files):
     inst = files["dir"] / "names.yaml"
-    inst.write_text("map: {dimensions: [3, 2], obstacles: []}\nagents:\n- {name: 'NO', start: [0, 0], goal: [2, 0]}\n- {name: '0o17', start: [2, 0], goal: [0, 0]}\n")
+    inst.write_text("map: {dimensions: [3, 2], obstacles: []}\nagents:\n- {name: 'NO', start: [0, 0], goal: [2, 0]}\n"
+                    "- {name: '0o17', start: [2, 0], goal: [0, 0]}\n")
     schedule = files["dir"] / "s.yaml"
     assert run("mapf", "solve", inst, "--schedule", schedule, "--quiet").exit_code == 0
     assert list(yaml.safe_load(schedule.read_text())["schedule"]) == ["NO", "0o17"]

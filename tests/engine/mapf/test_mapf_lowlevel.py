@@ -29,7 +29,7 @@ def allowed(constraints, agent, v, t, prev=None):
 
 
 def finish_ok(constraints, agent, goal, T, horizon):
-    for kind, a, c, _, tc in constraints:
+    for kind, a, _c, _, tc in constraints:
         if a == agent and kind == LENGTH_LE and T > tc:
             return False
         if a == agent and kind == LENGTH_GT and T <= tc:
