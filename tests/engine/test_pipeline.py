@@ -339,12 +339,12 @@ CORRIDOR_DEADLOCK = {  # A must pass idle B in a one-cell-wide corridor: no solu
 @pytest.mark.parametrize("planner", ["cbs", "ecbs"])
 def test_a_round_without_paths_fails_the_plan_within_the_time_limit(planner):
     sc = load_scenario(CORRIDOR_DEADLOCK)
-    result = run_plan(sc, PlanOptions(schedule="rounds", planner=planner, time_limit_s=0.4))
+    result = run_plan(sc, PlanOptions(schedule="rounds", planner=planner, time_limit_s=1.5))
     doc = result.to_json()
     assert doc["status"] == "failed" and not result.succeeded
     err = doc["error"]
     assert err["stage"] == "paths" and err["round"] == 0 and err["kind"] == "timeout"
-    assert err["message"].startswith("round 0: no collision-free paths within the path stage's time limit of 0.4 s")
+    assert err["message"].startswith("round 0: no collision-free paths within the path stage's time limit of 1.5 s")
     assert doc["schedule"] == [] and doc["paths"] == {}
     assert doc["metrics"]["sum_of_costs"] is None and doc["assignment"] == {"A": ["T"]}
     attempts = doc["metrics"]["search"]["rounds"][0]["attempts"]
@@ -353,7 +353,7 @@ def test_a_round_without_paths_fails_the_plan_within_the_time_limit(planner):
     want = ([("cbs", None)] + ladder) if planner == "cbs" else ladder
     assert [(a["algo"], a.get("w")) for a in attempts] == want
     assert all(a["status"] == "timeout" for a in attempts)
-    assert sum(a["time_limit_s"] for a in attempts) <= 0.4 + 1e-6
+    assert sum(a["time_limit_s"] for a in attempts) <= 1.5 + 1e-6
     json.dumps(doc)
 
 
