@@ -24,7 +24,7 @@ _OPTION_FLAGS = {
 
 def plan_result(matrix: SuitabilityMatrix, result: AssignmentResult, *, cells: bool = True,
                 suitability_seconds: float = 0.0) -> dict[str, Any]:
-    """The plan result document of an assignment (the plan result's shape, without paths)."""
+    """The plan result document of an assignment (as `hvbta plan` prints it, without the paths)."""
     body = result.to_json()
     body["metrics"]["stage_seconds"]["suitability"] = round(suitability_seconds, 4)
     return {"status": "succeeded", "suitability": matrix.to_json(cells=cells), **body}
