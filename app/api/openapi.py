@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 from app.api.errors import PROBLEM_JSON
@@ -24,7 +25,8 @@ IDEMPOTENCY_KEY_PATTERN = r"^[!-~]([ -~]{0,253}[!-~])?$"
 IDEMPOTENCY_KEY = {
     "name": "Idempotency-Key", "in": "header", "required": False,
     "description": "Makes the POST safe to retry: the same key with the same request answers the first answer "
-                   "again (`Idempotent-Replayed: true`) for 24 h; with another request it is 422.",
+                   "again (`Idempotent-Replayed: true`) for 24 h; with another request it is 422; while the first is "
+                   "still running, or when its answer held a secret (a new API key, shown once), it is 409.",
     "schema": {"type": "string", "minLength": 1, "maxLength": 255, "pattern": IDEMPOTENCY_KEY_PATTERN},
 }
 EVENT_STREAM = "text/event-stream"
@@ -62,6 +64,16 @@ def homogeneous_tuples(node: Any) -> Any:
     return node
 
 
+def idempotency_conflict(responses: dict[str, Any]) -> None:
+    """Declare the 409 the idempotency layer may answer on any POST, as a problem document like the
+    operation's other errors: the first request with the key is still running, or its answer held
+    a secret that is never kept (a new API key)."""
+    problem = next((r for status, r in sorted(responses.items()) if status.startswith("4") and r.get("content")), None)
+    if "409" in responses or problem is None:
+        return
+    responses["409"] = {**copy.deepcopy(problem), "description": "Conflict"}
+
+
 def declared_parameters(schema: dict[str, Any], page_size_max: int) -> dict[str, Any]:
     for path in schema.get("paths", {}).values():
         for method, operation in path.items():
@@ -70,6 +82,7 @@ def declared_parameters(schema: dict[str, Any], page_size_max: int) -> dict[str,
                     parameter["schema"]["maximum"] = page_size_max
             if method == "post":
                 operation.setdefault("parameters", []).append(IDEMPOTENCY_KEY)
+                idempotency_conflict(operation.setdefault("responses", {}))
             if operation.get("operationId") not in PUBLIC:
                 operation["security"] = [{"HTTPBearer": []}]
             ok = operation.get("responses", {}).get("200", {})
