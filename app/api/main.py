@@ -46,8 +46,8 @@ GZIP_MIN_BYTES = 4096
 def routers() -> tuple[APIRouter, ...]:
     """The ``router`` of every module in :mod:`app.api.routes`, in the modules' name order.
 
-    Included under ``/v1`` before the static files, which are mounted last at ``/``. Paths
-    of different modules never overlap (each owns its prefix), so the order only decides the
+    Included under ``/v1`` before the static files, which are mounted last at ``/``. No request
+    matches paths of two modules (each module owns its paths), so the order only decides the
     order of the OpenAPI document's operations.
     """
     found = []

@@ -116,6 +116,25 @@ def test_every_route_applies_the_policy():
     assert [r.path for r in routes if not isinstance(r, PolicyRoute)] == []
 
 
+def test_every_route_module_is_found_and_no_request_matches_two_modules():
+    import pkgutil
+    import re
+
+    from app.api import routes
+
+    found = {router.tags[0] for router in ROUTERS}
+    assert {"sites", "robots", "tasks", "plans", "keys", "health", "dashboard", "viewer"} <= found
+    assert len(ROUTERS) == len({info.name for info in pkgutil.iter_modules(routes.__path__)})
+    clashes = []
+    for i, mine in enumerate(ROUTERS):
+        for route in (r for r in mine.routes if isinstance(r, APIRoute)):
+            sample = re.sub(r"\{[^}]+\}", "1", route.path)
+            for j, other in enumerate(ROUTERS):
+                clashes += [(route.path, r.path) for r in other.routes if j != i and isinstance(r, APIRoute)
+                            and r.methods & route.methods and r.path_regex.match(sample)]
+    assert clashes == []
+
+
 def test_scenario_files_keep_the_same_policy(tmp_path):
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(table1()).replace('"payload_kg": 500', '"payload_kg": NaN'))
