@@ -26,7 +26,7 @@ from app.cli.paths import OutputFile
 from app.cli.progress import Progress, pipeline_text
 from app.engine.assignment import DECISIONS
 from app.engine.pipeline import PlanOptions, PlanResult, run_plan
-from app.engine.schedule import PLANNERS
+from app.engine.schedule.rounds import PLANNERS
 from app.llm.stage import report_summary
 
 EXIT_FAILED = 1

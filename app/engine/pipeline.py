@@ -56,7 +56,6 @@ from .assignment import (
 from .mapf.grid import Grid
 from .mapf.validate import Validation, validate_paths
 from .profiles import Scenario
-from .schedule import Job, PathFailure, PathPlan, plan_paths
 from .schedule.continuous import (
     ContinuousAssignment,
     ContinuousPaths,
@@ -66,6 +65,7 @@ from .schedule.continuous import (
 )
 from .schedule.metrics import plan_metrics
 from .schedule.problem import ScheduleProblem
+from .schedule.rounds import Job, PathFailure, PathPlan, plan_paths
 from .suitability import SuitabilityMatrix, compute_suitability
 
 STAGES = ("suitability", "llm", "assignment", "paths")

@@ -125,7 +125,7 @@ def test_the_new_operations_are_in_the_openapi_document(api: Api):
 
 def test_dashboard_choices_are_the_engines_sets(api: Api):
     from app.engine.assignment import DECISIONS
-    from app.engine.schedule import PLANNERS
+    from app.engine.schedule.rounds import PLANNERS
 
     assert api.client.get("/v1/dashboard/choices").status_code == 401
     body = api.client.get("/v1/dashboard/choices", headers=api.key("manager", "forms")).json()

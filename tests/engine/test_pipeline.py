@@ -33,7 +33,7 @@ from app.engine.pipeline import (
     run_plan,
 )
 from app.engine.profiles import Scenario, load_scenario, read_scenario_file
-from app.engine.schedule import Job, parking_goals, plan_paths
+from app.engine.schedule.rounds import Job, parking_goals, plan_paths
 from app.engine.suitability import SuitabilityMatrix, compute_suitability
 from tests.conftest import ROOT, TABLE_1
 

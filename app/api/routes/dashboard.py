@@ -22,7 +22,7 @@ from app.api.routing import PolicyRoute
 from app.engine.assignment import DECISIONS
 from app.engine.pipeline import PlanOptions
 from app.engine.profiles import RobotSpec, TaskStatus
-from app.engine.schedule import PLANNERS
+from app.engine.schedule.rounds import PLANNERS
 from app.models import ApiKey, Plan, PlanStatus, Robot, Site, Task, UTCDatetime
 
 router = APIRouter(route_class=PolicyRoute, prefix="/dashboard", tags=["dashboard"], responses=problem_responses(401, 422))

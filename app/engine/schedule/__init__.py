@@ -15,31 +15,3 @@ without collisions), :mod:`.dispatch` (the generators and the list-scheduling ba
 :mod:`.search` (local search), :mod:`.metrics` (lower bound, per-robot figures),
 :mod:`.decision` (candidates, ballots, the vote, the explanation), :mod:`.rounds`.
 """
-
-from .rounds import (
-    ECBS_TIME_SHARE,
-    ESCALATION,
-    PLANNERS,
-    Attempt,
-    Job,
-    PathFailure,
-    PathPlan,
-    RoundPaths,
-    ScheduledTask,
-    parking_goals,
-    plan_paths,
-)
-
-__all__ = [
-    "ECBS_TIME_SHARE",
-    "ESCALATION",
-    "PLANNERS",
-    "Attempt",
-    "Job",
-    "PathFailure",
-    "PathPlan",
-    "RoundPaths",
-    "ScheduledTask",
-    "parking_goals",
-    "plan_paths",
-]

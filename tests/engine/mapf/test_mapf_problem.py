@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from app.engine import schedule
 from app.engine.mapf import prepare, solve, validate_paths
 from app.engine.mapf import solver as solver_module
 from app.engine.mapf.grid import Grid
 from app.engine.mapf.instance import load_instance
+from app.engine.schedule import rounds as schedule
 
 
 @pytest.fixture
