@@ -85,6 +85,86 @@ def test_sipp_finds_the_earliest_arrival_around_a_robot_at_work():
     assert stop.value.reason == "cancel"
 
 
+def _earliest_by_brute_force(grid: Grid, table: Reservations, start: int, t0: int, goal: int, horizon: int) -> int | None:
+    """The earliest step the robot can be on ``goal`` with the goal free from then on, by a
+    breadth-first search over (cell, step): wait or move, no vertex collision, no swap."""
+    def free(c: int, t: int) -> bool:
+        return table.occupant(c, t) is None
+
+    def rests_from(t: int) -> bool:
+        starts, ends, _ = table.intervals(goal)
+        return all(e < t for e in ends)
+
+    layer = {start}
+    for t in range(t0, horizon):
+        if goal in layer and rests_from(t):
+            return t
+        nxt = set()
+        for u in layer:
+            for v in [u, *grid.neighbors[u]]:
+                if not free(v, t + 1):
+                    continue
+                other = table.occupant(v, t)
+                if v != u and other is not None and table.occupant(u, t + 1) == other:
+                    continue  # a swap
+                nxt.add(v)
+        layer = nxt
+    return None
+
+
+@pytest.mark.parametrize("seed", range(300))
+def test_sipp_arrives_as_early_as_a_search_over_every_cell_and_step(seed):
+    """SIPP (with its bound: no arrival before the goal's last safe interval opens) against a
+    breadth-first search of the time-expanded grid, on random grids crossed by random robots,
+    some of which work on the goal for a while: the same earliest arrival, and a path that
+    collides with no one."""
+    import random
+
+    rng = random.Random(seed)
+    w, h = rng.randint(3, 7), rng.randint(3, 7)
+    obstacles = [(x, y) for x in range(w) for y in range(h) if rng.random() < 0.15]
+    grid = Grid(w, h, obstacles)
+    blocked = set(obstacles)
+    cells = [grid.cell_id((x, y)) for x in range(w) for y in range(h) if (x, y) not in blocked]
+    table = Reservations()
+    for agent in range(1, rng.randint(4, 16)):
+        c, line = rng.choice(cells), []
+        line.append(c)
+        for _ in range(rng.randint(1, 25)):
+            if rng.random() < 0.3 or not grid.neighbors[c]:
+                line.append(c)  # works there a step
+            else:
+                c = rng.choice(grid.neighbors[c])
+                line.append(c)
+        t0 = rng.randint(0, 5)
+        trial = Reservations()
+        for a, entries in table.of_agent.items():
+            for cell, s, e in entries:
+                trial._insert(a, cell, s, e)
+        try:
+            trial.add_path(agent, line, t0, rest=rng.random() < 0.3)
+        except ValueError:
+            continue  # would collide with an earlier robot: left out
+        table = trial
+    start, goal = rng.choice(cells), rng.choice(cells)
+    if table.occupant(start, 0) is not None:
+        start = next(c for c in cells if table.occupant(c, 0) is None)
+    d = grid.distances_from(goal)
+    path = sipp(grid.neighbors, table, start, 0, goal, d)
+    expected = _earliest_by_brute_force(grid, table, start, 0, goal, 200)
+    if expected is None:
+        assert path is None
+        return
+    assert path is not None and path[0] == start and path[-1] == goal
+    assert len(path) - 1 == expected
+    for t in range(1, len(path)):
+        assert path[t] == path[t - 1] or path[t] in grid.neighbors[path[t - 1]]
+        assert table.occupant(path[t], t) is None
+        other = table.occupant(path[t], t - 1)
+        assert not (path[t] != path[t - 1] and other is not None and table.occupant(path[t - 1], t) == other)
+    assert all(e < len(path) - 1 for e in table.intervals(goal)[1])
+
+
 # --------------------------------------------------------------------------- lifelong plans
 
 

@@ -11,10 +11,12 @@ that would swap places with another agent (it comes from v to u at the same step
 The path ends when the agent reaches its goal in the goal's **last** safe interval (one that
 never ends): it then rests there for ever, as every agent of a lifelong plan does until its
 next goal. A* with the exact distance to the goal as the
-heuristic (consistent), ties to the larger time (deeper first), then the insertion order:
+heuristic, bounded below by the step the goal's last safe interval opens (no arrival is
+earlier: a robot that must wait for its goal walks there and waits instead of the search
+reaching every cell it could wait on); ties to the smaller distance, then the insertion order:
 deterministic. The later safe intervals of a neighbour are pushed lazily, one at a time, so a
 cell many robots cross costs only the intervals the search needs. Complexity: O(S log S) for
-S (cell, interval) states reached.
+S (cell, interval) states reached, each expanded again only when reached strictly earlier.
 
 :func:`sipp` returns the cells of the path, one per time step from ``t0`` (the start cell at
 ``t0``) to the final arrival, or None when the goal cannot be reached with the others' paths
@@ -68,20 +70,28 @@ def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0
         raise ValueError(f"sipp: the start cell {start} is taken at time {t0}")
     hl = h.tolist() if isinstance(h, np.ndarray) else list(h)
     size = len(neighbors)
-    # a state (cell v, safe interval k) is the int v + size·k
-    best: dict[int, int] = {start + size * k0: t0}
-    parent: dict[int, tuple[int, int]] = {}  # state → (previous state, its time)
-    heap: list[tuple[int, ...]] = [(t0 + h0, -t0, 0, start, k0, -1, 0, 0, 0, 0)]
+    # No path ends before the goal's last safe interval opens (``ready``), so a state's key is
+    # max(t + h, ready): still a lower bound of the arrival, and consistent; ties go to the
+    # smaller h. Without the bound (t + h ≥ ready) this is A* deeper first; with it, the search
+    # goes straight to the goal to wait there instead of reaching every state that could also
+    # wait. In such a tie a state can be reached late before it is reached early, so a state is
+    # expanded again when it is reached earlier, and paths are read from immutable nodes
+    # (cell, time, parent node), never from a state's latest parent.
+    ready = ge[-1] + 1 if ge else 0
+    best: dict[int, int] = {start + size * k0: t0}  # a state (cell v, safe interval k) is v + size·k
+    node_cell, node_time, node_parent = [start], [t0], [-1]
+    heap: list[tuple[int, ...]] = [(max(t0 + h0, ready), h0, -t0, 0, start, k0, 0, -1, 0, 0, 0, 0)]
     counter = 0
     expanded = 0
     push, pop = heapq.heappush, heapq.heappop
 
-    def move(u_state: int, g: int, latest: int, next_u: int, next_u_agent: int, v: int, k: int, hv: int) -> None:
+    def move(u_node: int, g: int, latest: int, next_u: int, next_u_agent: int, v: int, k: int, hv: int) -> None:
         """Arrive on v in its safe interval k or, failing that, in a later one; the intervals
         after the first that works are pushed as one lazy continuation (so a move out of an
-        interval that never ends does not push every later interval of v). ``latest``: the last
-        step the move may arrive (u's interval ends one before); ``next_u``/``next_u_agent``:
-        who enters u after its interval, and when (a swap with it is refused)."""
+        interval that never ends does not push every later interval of v). ``u_node``: the node
+        the agent leaves, reached at ``g``; ``latest``: the last step the move may arrive (u's
+        interval ends one before); ``next_u``/``next_u_agent``: who enters u after its interval,
+        and when (a swap with it is refused)."""
         nonlocal counter
         vs, ve = res_starts.get(v, empty), res_ends.get(v, empty)
         n = len(vs)
@@ -97,27 +107,31 @@ def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0
                 key = v + size * k
                 if t < best.get(key, FOREVER):
                     best[key] = t
-                    parent[key] = (u_state, g)
+                    node_cell.append(v)
+                    node_time.append(t)
+                    node_parent.append(u_node)
                     counter += 1
-                    push(heap, (t + hv, -t, counter, v, k, -1, 0, 0, 0, 0))
+                    f = t + hv
+                    push(heap, (f if f > ready else ready, hv, -t, counter, v, k, len(node_cell) - 1, -1, 0, 0, 0, 0))
                 if k < n:
                     lo2 = ve[k] + 1
                     if lo2 <= latest:
                         t2 = g1 if g1 > lo2 else lo2
                         counter += 1
-                        push(heap, (t2 + hv, -t2, counter, v, k + 1, u_state, g, latest, next_u, next_u_agent))
+                        f = t2 + hv
+                        push(heap, (f if f > ready else ready, hv, -t2, counter, v, k + 1, -1, u_node, g, latest, next_u,
+                                    next_u_agent))
                 return
             k += 1
 
     while heap:
-        f, ng, _, v0, k0_, cu, cg, clatest, cnext, cagent = pop(heap)
-        if cu >= 0:  # a lazy continuation: v0's interval k0_ and later ones, from state cu at cg
-            move(cu, cg, clatest, cnext, cagent, v0, k0_, hl[v0])
+        _, _, ng, _, u, ku, node, cu, cg, clatest, cnext, cagent = pop(heap)
+        if cu >= 0:  # a lazy continuation: u's interval ku and later ones, from node cu at cg
+            move(cu, cg, clatest, cnext, cagent, u, ku, hl[u])
             continue
-        u, ku, g = v0, k0_, -ng
-        state = u + size * ku
-        if best.get(state, FOREVER) < g:
-            continue
+        g = -ng
+        if best.get(u + size * ku, FOREVER) < g:
+            continue  # reached earlier since: that node is (or was) expanded
         expanded += 1
         if expanded & 2047 == 1:
             if deadline is not None and clock() >= deadline:
@@ -132,38 +146,31 @@ def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0
             if u == goal:
                 if stats is not None:
                     stats["expanded"] = stats.get("expanded", 0) + expanded
-                return _path(state, g, parent, size, start, t0)
+                return _path(node, node_cell, node_time, node_parent, t0)
             next_u, next_u_agent, latest = FOREVER, -1, FOREVER
         g2 = g + 2
         for v in neighbors[u]:
             hv = hl[v]
             if hv >= 0:
-                move(state, g, latest, next_u, next_u_agent, v, bisect_left(res_starts.get(v, empty), g2), hv)
+                move(node, g, latest, next_u, next_u_agent, v, bisect_left(res_starts.get(v, empty), g2), hv)
     if stats is not None:
         stats["expanded"] = stats.get("expanded", 0) + expanded
     return None
 
 
-def _path(end: int, t_end: int, parent: dict[int, tuple[int, int]], size: int, start: int, t0: int) -> list[int]:
-    """Cells per time step from ``t0`` to ``t_end`` along the parent links (waits filled in)."""
+def _path(end: int, cells_of: list[int], times: list[int], parents: list[int], t0: int) -> list[int]:
+    """Cells per time step from ``t0`` to the arrival of node ``end``, along its parents (waits filled in)."""
     hops: list[tuple[int, int]] = []  # (cell, arrival time), last first
-    state, t = end, t_end
-    while True:
-        hops.append((state % size, t))
-        if state not in parent:
-            break
-        state, t = parent[state]
+    node = end
+    while node >= 0:
+        hops.append((cells_of[node], times[node]))
+        node = parents[node]
     hops.reverse()
-    cells: list[int] = []
-    for cell, arrive in hops:
-        if not cells:
-            cells.append(cell)
-            continue
+    cells = [hops[0][0]]
+    for cell, arrive in hops[1:]:
         while t0 + len(cells) < arrive:
             cells.append(cells[-1])
         cells.append(cell)
-    if cells[0] != start:  # cannot happen: the first hop is the start state
-        raise AssertionError("sipp: the path does not begin at the start")
     return cells
 
 
