@@ -15,7 +15,7 @@ from app.engine.assignment import AssignOptions, assign, participants
 from app.engine.mapf.grid import Grid
 from app.engine.pipeline import path_grid
 from app.engine.profiles import load_scenario
-from app.engine.schedule.candidates import REFERENCE, repair, schedule_candidates
+from app.engine.schedule.candidates import FITS, REFERENCE, repair, schedule_candidates
 from app.engine.schedule.decision import (
     ballots,
     decide,
@@ -227,6 +227,22 @@ def test_candidates_are_distinct_complete_and_never_below_the_floor(seed):
         assert c.timing.makespan == evaluate(p, c.seqs).makespan
     rest = cs.candidates[1:]
     assert [c.makespan for c in rest] == sorted(c.makespan for c in rest)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_time_limit_already_out_still_offers_the_first_rule_beside_the_reference(seed):
+    """On a machine too busy for any candidate within the limit, the vote still has the
+    critical-path schedule (unless the reference dominates it), and the stats say the rest was cut."""
+    p = problem_of(random_scenario(seed))
+    full = schedule_candidates(p, quality_floor=0.97)
+    cut = schedule_candidates(p, quality_floor=0.97, deadline=0.0)
+    assert "before rule 'priority'" in cut.stats["stopped"]
+    offered = [c for c in cut.candidates if "critical-path" in c.generators]
+    dominated = [d for d in cut.stats.get("dominated", []) if "critical-path" in d]
+    assert len(offered) + len(dominated) == 1
+    before = [c for c in full.candidates if "critical-path" in c.generators]
+    if offered and before and before[0].fit in FITS[:2]:  # found without the cut binary search: the same
+        assert offered[0].seqs == before[0].seqs
 
 
 def test_repair_moves_tasks_to_better_suited_robots_until_the_floor():

@@ -21,7 +21,8 @@ other than the reference are ordered by makespan, then total suitability; ids fo
 
 Budget: the local search's evaluations scale down with the number of tasks
 (:func:`search_budget`), so large sites stay fast; ``deadline`` stops everything but the
-reference early (then fewer candidates are offered, and the stats say so).
+reference and the first rule's schedule early (then fewer candidates are offered, and the
+stats say so): a slow or busy machine still votes between the rounds' fit and a fast schedule.
 """
 
 from __future__ import annotations
@@ -128,13 +129,16 @@ def repair(problem: ScheduleProblem, seqs: Sequences, floor: float) -> Sequences
 
 
 def _by_fit(problem: ScheduleProblem, rule: str, floor: float, deadline: float | None) -> tuple[Sequences, float | None]:
-    """The rule's schedule with the smallest weight of :data:`FITS` that reaches the floor
-    (binary search over the ladder), or the repaired largest-weight one."""
-    first = list_schedule(problem, rule, FITS[0])
-    if _total(problem, first) >= floor - 1e-9:
-        return first, FITS[0]
+    """The rule's schedule with the smallest weight of :data:`FITS` that reaches the floor, or
+    the repaired largest-weight one. The first two weights are tried in turn (most rules reach
+    the floor there), the rest by a binary search that ``deadline`` may cut short."""
+    last: Sequences | None = None
+    for fit in FITS[:2]:
+        seqs = list_schedule(problem, rule, fit)
+        if _total(problem, seqs) >= floor - 1e-9:
+            return seqs, fit
     found: tuple[Sequences, float] | None = None
-    lo, hi = 1, len(FITS) - 1
+    lo, hi = 2, len(FITS) - 1
     while lo <= hi:
         if deadline is not None and time.perf_counter() > deadline:
             break
@@ -144,9 +148,12 @@ def _by_fit(problem: ScheduleProblem, rule: str, floor: float, deadline: float |
             found, hi = (seqs, FITS[mid]), mid - 1
         else:
             lo = mid + 1
+            if mid == len(FITS) - 1:
+                last = seqs
     if found is not None:
         return found
-    last = list_schedule(problem, rule, FITS[-1])
+    if last is None:
+        last = list_schedule(problem, rule, FITS[-1])
     fixed = repair(problem, last, floor)
     return (fixed if fixed is not None else last), None
 
@@ -160,8 +167,8 @@ def schedule_candidates(problem: ScheduleProblem, *, quality_floor: float = 0.99
     ref_total = _total(problem, ref)
     floor = quality_floor * ref_total
     found: list[tuple[str, Sequences, float | None]] = [(REFERENCE, ref, None)]
-    for rule in rules:
-        if deadline is not None and time.perf_counter() > deadline:
+    for n, rule in enumerate(rules):
+        if n > 0 and deadline is not None and time.perf_counter() > deadline:
             stats["stopped"] = f"the time limit stopped the candidates before rule {rule!r}"
             break
         seqs, fit = _by_fit(problem, rule, floor, deadline)

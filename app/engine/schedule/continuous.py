@@ -101,13 +101,14 @@ def assign_continuous(scenario: Scenario, matrix: SuitabilityMatrix, grid: Grid,
                       adjudicator: Adjudicator | None = None, adjudication_margin: float = 0.05,
                       time_limit_s: float | None = None, seed: int = 0) -> ContinuousAssignment:
     """Candidates and the vote (see the module docstring). ``time_limit_s`` bounds the candidates'
-    generation and local search (the reference schedule is always made)."""
+    generation and local search, from when the distances are known (the reference and the
+    first rule's schedule are always made)."""
     clock = time.perf_counter
     t0 = clock()
     part = participants(scenario, matrix, grid)
     problem = ScheduleProblem.build(scenario, part, grid)
     t1 = clock()
-    deadline = None if time_limit_s is None else t0 + time_limit_s
+    deadline = None if time_limit_s is None else t1 + time_limit_s
     cs = schedule_candidates(problem, quality_floor=quality_floor, deadline=deadline, seed=seed)
     t2 = clock()
     decision = decide(problem, cs, method=method, params=params, adjudicator=adjudicator,
