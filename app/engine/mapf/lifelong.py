@@ -189,6 +189,7 @@ class _Lifelong:
         self.arrival: dict[int, int] = {r: 0 for r in self.agents}
         self.free: dict[int, int] = {r: 0 for r in self.agents}  # when its last task ended
         self.started: dict[int, int | None] = {r: None for r in self.agents}
+        self.active = [r for r in self.agents if self.visits[r]]  # robots with visits left, in order
         self.stalled: set[int] = set()  # robots whose goal is walled in by robots at work: re-tried at every event
         self.staged: dict[int, int] = {}  # robot → the cell it waits next to
         self.clear_done = True
@@ -486,7 +487,8 @@ class _Lifelong:
     def _blockers(self, r: int, here: int, goal: int, t: int) -> tuple[list[int], list[int]]:
         """A shortest path from ``here`` to ``goal`` around the robots at work (breadth-first), and
         the robots resting on it that have not started a task there (they can step aside)."""
-        working = {c for q, c in self.goal.items() if q != r and self._has_started(q, t) and self.position(q, t) == c}
+        working = {self.goal[q] for q in self.active  # (a robot with nothing left to do is at work nowhere)
+                   if q != r and self._has_started(q, t) and self.position(q, t) == self.goal[q]}
         prev = {here: here}
         frontier = deque([here])
         while frontier and goal not in prev:
@@ -543,7 +545,7 @@ class _Lifelong:
 
     def _next_end(self) -> tuple[int, int] | None:
         best = None
-        for r in self.agents:
+        for r in self.active:
             v = self.visit(r)
             if v is None or self.goal[r] != self.grid.cell_id(v.cell):
                 continue
@@ -561,7 +563,7 @@ class _Lifelong:
         Stalled robots try again at every event."""
         end = self._next_end()
         best = end[0] if end is not None else None
-        for r in self.agents:
+        for r in self.active:
             v = self.visit(r)
             if v is None or (self.goal[r] == self.grid.cell_id(v.cell) and r not in self.stalled):
                 continue
@@ -590,7 +592,7 @@ class _Lifelong:
             self._park(r, t, avoid=())  # done: clear the work area for the robots still at work
 
     def _mark_started(self, t: int) -> None:
-        for r in self.agents:
+        for r in self.active:
             v = self.visit(r)
             if v is None or self.started[r] is not None or self.goal[r] != self.grid.cell_id(v.cell):
                 continue
@@ -635,7 +637,7 @@ class _Lifelong:
                 raise _Stop(self._stuck(t))
             t = max(t, nxt)
             self._mark_started(t)
-            for r in self.agents:
+            for r in self.active:
                 v = self.visit(r)
                 while v is not None and self.goal[r] == self.grid.cell_id(v.cell):
                     s = self.start_of(r, v)
@@ -643,9 +645,9 @@ class _Lifelong:
                         break
                     self._finish(r, t)
                     v = self.visit(r)
-            for r in self.agents:
-                if self.visit(r) is not None:
-                    self.desire(r, t)
+            self.active = [r for r in self.active if self.visit(r) is not None]
+            for r in self.active:
+                self.desire(r, t)
             self.event(t)
             self._pace(t)
             if progress is not None:
@@ -667,7 +669,7 @@ class _Lifelong:
                              f"tasks left would not fit in the {left:.1f} s left at the pace so far)")
 
     def _stuck(self, t: int) -> LifelongFailure:
-        waiting = [(r, self.wants(r)) for r in self.agents if self.visit(r) is not None]
+        waiting = [(r, self.wants(r)) for r in self.active]
         r, c = waiting[0]
         holder = self.owner.get(c) if c is not None else None
         why = f", held by robot '{self.names[holder]}'" if holder is not None and holder != r else ""
