@@ -266,26 +266,26 @@ def joint():
 
 
 def test_a_plan_short_of_time_stops_shortening_detours_and_says_so():
-    g = Grid(12, 6)
-    used: set[tuple[int, int]] = set()
-    visits: dict[int, list[Visit]] = {}
-    for r in range(6):
-        out = []
-        for k in range(4):
-            c = (3 + (r * 5 + k * 3) % 9, (r + k) % 6)
-            while c in used:
-                c = ((c[0] + 1) % 12, c[1])
-            used.add(c)
-            out.append(V(f"t{r}_{k}", c, 2, order=k * 10 + r))
-        visits[r] = out
-    starts = [(0, y) for y in range(6)]
+    # Six robots wait on column x = 4 for tasks released only after three robots cross it, each
+    # after a first task near the west edge: with time the waiting robots step aside for them
+    # (a detour of 12 steps saved), short of time the crossers go round by the south row.
+    g = Grid(9, 7)
+    final = ("cross0", "cross1", "cross2")
+    starts = [(4, y) for y in range(6)] + [(0, 0), (0, 2), (0, 4)]
+    visits = {y: [V(f"w{y}", (4, y), 1, final, 9)] for y in range(6)}
+    for k in range(3):
+        visits[6 + k] = [V(f"pre{k}", (1, 2 * k), 3, order=k), V(f"cross{k}", (8, 2 * k), 1, order=5 + k)]
 
     def run(limit: float):
         ticks = iter(range(10**7))  # a clock that advances one unit per reading: a slow machine
-        return plan_lifelong(g, [f"r{i}" for i in range(6)], starts, list(range(6)), visits, mode="prioritized",
+        return plan_lifelong(g, [f"r{i}" for i in range(9)], starts, list(range(9)), visits, mode="prioritized",
                              time_limit_s=limit, clock=lambda: next(ticks))
-    tight, ample = run(100), run(10**6)
+    tight, ample = run(50), run(10**6)
     check(g, starts, tight, visits)
-    assert "detours are no longer shortened" in tight.stats["degraded"]
-    assert "degraded" not in ample.stats
-    assert tight.stats["searches"] >= len(visits)
+    check(g, starts, ample, visits)
+    assert "degraded" not in ample.stats and ample.stats["detours"] >= 1
+    assert "detours were no longer shortened from step 0" in tight.stats["degraded"]
+    assert "would not fit in the" in tight.stats["degraded"]
+    assert tight.stats["detours"] == 0 and tight.makespan > ample.makespan  # what the pace gave up
+    (first, to), *_ = tight.stats["degraded_steps"]
+    assert first == 0 and (to is None or to > first)

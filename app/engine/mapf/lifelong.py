@@ -37,6 +37,14 @@ a path much longer than the shortest one (:data:`DETOUR_STEPS`, :data:`DETOUR_SH
 the robots on the shortest one that are only waiting (for dependencies or a cell, or with
 nothing left to do) to step aside the same way.
 
+**Pace.** The time limit is hard, so the plan watches its pace: the time the tasks left would
+take, projected from the time per search so far (:data:`SEARCHES_PER_TASK` searches per task)
+or, when smaller, from the time per task done. When that exceeds 0.8 of the time left, robots
+are no longer asked to step aside for detours (the most searches for the least gain: longer
+paths, a plan on time); when it falls below 0.4 of it, they are again. The steps without
+detours are recorded (``stats["degraded"]``, ``stats["degraded_steps"]``), so a plan made on
+a busy machine says what it gave up.
+
 **Failure** is never silent: a plan that cannot go on (a goal that stays unreachable, the
 time limit, a cycle of robots waiting for each other's cells) stops with a
 :class:`~app.engine.schedule.rounds.PathFailure`-shaped record naming the robot and the cell,
@@ -67,6 +75,10 @@ MODES = ("auto", "joint", "prioritized")
 UNBLOCK_TRIES = 3
 DETOUR_STEPS = 4  # a path this many steps longer than the shortest one …
 DETOUR_SHARE = 0.25  # … and by this share of its length asks waiting robots on the way to step aside
+SEARCHES_PER_TASK = 1.5
+"""Searches a task costs, for the pace (measured: 1.1–2.6 on generated and chain work packages
+of 100–1,000 robots, with detours; about 1.2 without)."""
+SLOW, FAST = 0.8, 0.4  # the pace's thresholds: projected ÷ time left that stops and resumes detours
 
 
 @dataclass(frozen=True)
@@ -194,7 +206,8 @@ class _Lifelong:
         self.staged: dict[int, int] = {}  # robot → the cell it waits next to
         self.clear_done = True
         self.detours = True  # asking waiting robots to step aside for a long detour (off when time runs short)
-        self.degraded: str | None = None
+        self.degraded: str | None = None  # why detours were first stopped
+        self.degraded_steps: list[list[int | None]] = []  # [from, to] steps without detours (to None: to the end)
         # a robot done with its work leaves a busy spot (measured: half the path time at 1,000 robots)
         self.counts = {"searches": 0, "no_path": 0, "detours": 0}
         self.waiting: dict[int, list[int]] = {}
@@ -427,6 +440,7 @@ class _Lifelong:
         while self.queue:
             _, _, r = heapq.heappop(self.queue)
             self._sipp_one(r, t, stats, tries, protect)
+            self._pace(t)
 
     def _sipp_one(self, r: int, t: int, stats: dict[str, int], tries: int, protect: frozenset[int] = frozenset()) -> None:
         """Plan robot r to its goal from step t around everyone else. A robot that finds no path
@@ -654,19 +668,33 @@ class _Lifelong:
                 progress({"event": "window", "time": t, "done": len(self.task_end), "tasks": self.total_tasks})
 
     def _pace(self, t: int) -> None:
-        """When the tasks left will not fit in the time left at the pace so far, stop asking
-        waiting robots to step aside for detours (their extra searches): longer paths, a plan on
-        time. Recorded in the stats (``degraded``)."""
-        if not self.detours or not self.task_end:
-            return
+        """Stop or resume asking robots to step aside for detours, by the pace (see the module docstring)."""
         now = self.clock()
         spent = now - self.started_at
+        if spent <= 0.1 * (self.deadline - self.started_at):
+            return
         left = self.deadline - now
-        projected = spent * (self.total_tasks - len(self.task_end)) / len(self.task_end)
-        if spent > 0.1 * (self.deadline - self.started_at) and projected > 0.8 * left:
+        tasks_left = self.total_tasks - len(self.task_end)
+        projected = spent / max(self.counts["searches"], 1) * SEARCHES_PER_TASK * tasks_left
+        if self.task_end:
+            projected = min(projected, spent * tasks_left / len(self.task_end))
+        if self.detours and projected > SLOW * left:
             self.detours = False
-            self.degraded = (f"from step {t}: detours are no longer shortened (the {self.total_tasks - len(self.task_end)} "
-                             f"tasks left would not fit in the {left:.1f} s left at the pace so far)")
+            self.degraded_steps.append([t, None])
+            if self.degraded is None:
+                self.degraded = (f"the {tasks_left} tasks left at step {t} would not fit in the {left:.1f} s left "
+                                 "at the pace so far")
+        elif not self.detours and projected < FAST * left:
+            self.detours = True
+            self.degraded_steps[-1][1] = t
+
+    def degraded_summary(self) -> str | None:
+        """What the pace gave up, in words (None: nothing)."""
+        if self.degraded is None:
+            return None
+        spans = [f"from step {a} to {b}" if b is not None else f"from step {a} on" for a, b in self.degraded_steps]
+        more = f" and {len(spans) - 3} more times" if len(spans) > 3 else ""
+        return f"detours were no longer shortened {', '.join(spans[:3])}{more} ({self.degraded})"
 
     def _stuck(self, t: int) -> LifelongFailure:
         waiting = [(r, self.wants(r)) for r in self.active]
@@ -726,8 +754,10 @@ def plan_lifelong(grid: Grid, names: Sequence[str], starts: Sequence[Sequence[in
              "fallbacks": sum(1 for e in state.events if e.fallback),
              "parked": sum(len(e.parked) for e in state.events),
              "expanded": sum(e.expanded for e in state.events), **state.counts}
-    if state.degraded:
-        stats["degraded"] = state.degraded
+    summary = state.degraded_summary()
+    if summary is not None:
+        stats["degraded"] = summary
+        stats["degraded_steps"] = state.degraded_steps
     state.executed.sort(key=lambda e: (e.start, e.robot))
     return LifelongPlan(list(names), state.timelines(names, starts), state.executed, state.events, chosen, failure, stats)
 
