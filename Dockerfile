@@ -28,7 +28,11 @@ COPY app ./app
 COPY migrations ./migrations
 COPY alembic.ini ./
 COPY static ./static
-RUN pip install --no-deps -e . \
+# A C compiler only for the build of the compiled path search (app/engine/mapf/_sipp.c), then removed.
+RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
+    && pip install --no-deps -e . \
+    && python -c "from app.engine.mapf.sipp import COMPILED; assert COMPILED, 'the compiled search was not built'" \
+    && apt-get purge -y gcc libc6-dev && apt-get autoremove -y && rm -rf /var/lib/apt/lists/* \
     && groupadd --system --gid 10001 hvbta \
     && useradd --system --uid 10001 --gid hvbta --home-dir /app --shell /usr/sbin/nologin hvbta \
     && mkdir -p /data && chown hvbta:hvbta /data

@@ -12,8 +12,9 @@ import pytest
 from app.engine.mapf.grid import Grid
 from app.engine.mapf.lifelong import Visit, plan_lifelong
 from app.engine.mapf.reservations import FOREVER, Reservations
-from app.engine.mapf.sipp import SippStopped, sipp
+from app.engine.mapf.sipp import COMPILED, SippStopped, sipp
 from app.engine.mapf.validate import validate_paths
+from tests.conftest import service_missing
 
 
 def check(grid: Grid, starts, plan, visits) -> None:
@@ -55,34 +56,50 @@ def test_reservations_keep_intervals_release_and_restore():
     assert table.intervals(2) == ([3], [FOREVER], [1])
 
 
-def test_sipp_waits_for_a_crossing_robot_and_refuses_a_swap():
+def test_sipp_waits_for_a_crossing_robot_and_refuses_a_swap(compiled):
     g = Grid(3, 3)
     table = Reservations()
     table.add_path(1, [3, 4, 5], 0)  # the middle row, left to right, then rests on the right
-    assert sipp(g.neighbors, table, 1, 0, 7, g.distances_from(7)) == [1, 1, 4, 7]
+    assert sipp(g.neighbors, table, 1, 0, 7, g.distances_from(7), compiled=compiled) == [1, 1, 4, 7]
     corridor = Grid(5, 1)
     table = Reservations()
     table.add_path(1, [4, 3, 2, 1, 0], 0, rest=False)
     # a robot going the other way in a one-cell corridor can neither pass nor swap
-    assert sipp(corridor.neighbors, table, 0, 0, 4, corridor.distances_from(4)) is None
+    assert sipp(corridor.neighbors, table, 0, 0, 4, corridor.distances_from(4), compiled=compiled) is None
     table = Reservations()
     table.add_path(1, [3], 0)  # someone rests on the goal for ever
     assert sipp(corridor.neighbors, table, 0, 0, 3, corridor.distances_from(3)) is None
 
 
-def test_sipp_finds_the_earliest_arrival_around_a_robot_at_work():
+@pytest.fixture(params=[False, True], ids=["python", "compiled"])
+def compiled(request) -> bool:
+    """Both searches; the compiled one is built by the install where a C compiler is (CI fails without it)."""
+    if request.param and not COMPILED:
+        service_missing("the compiled search", "the install found no C compiler; the Python search runs instead")
+    return bool(request.param)
+
+
+def test_the_compiled_search_is_built():
+    if not COMPILED:
+        service_missing("the compiled search", "the install found no C compiler; the Python search runs instead")
+
+
+def test_sipp_finds_the_earliest_arrival_around_a_robot_at_work(compiled):
     g = Grid(5, 1)
     table = Reservations()
     table.add_path(1, [2] * 6 + [3], 0, rest=False)  # works on the middle cell 0..5, steps right at 6
     table.add_path(1, [3, 4], 7)
-    path = sipp(g.neighbors, table, 0, 0, 2, g.distances_from(2))
+    path = sipp(g.neighbors, table, 0, 0, 2, g.distances_from(2), compiled=compiled)
     assert path is not None and path[-1] == 2 and len(path) - 1 == 6  # enters as the other leaves
     with pytest.raises(SippStopped) as stop:
-        sipp(g.neighbors, table, 0, 0, 2, g.distances_from(2), deadline=0.0)
+        sipp(g.neighbors, table, 0, 0, 2, g.distances_from(2), deadline=0.0, compiled=compiled)
     assert stop.value.reason == "time_limit"
     with pytest.raises(SippStopped) as stop:
-        sipp(g.neighbors, table, 0, 0, 2, g.distances_from(2), cancel=lambda: True)
+        sipp(g.neighbors, table, 0, 0, 2, g.distances_from(2), cancel=lambda: True, compiled=compiled)
     assert stop.value.reason == "cancel"
+    stats: dict[str, int] = {}
+    sipp(g.neighbors, table, 0, 0, 2, [2, 1, 0, 1, 2], stats=stats, compiled=compiled)  # distances as a list
+    assert stats["expanded"] >= 3
 
 
 def _earliest_by_brute_force(grid: Grid, table: Reservations, start: int, t0: int, goal: int, horizon: int) -> int | None:
@@ -113,11 +130,11 @@ def _earliest_by_brute_force(grid: Grid, table: Reservations, start: int, t0: in
 
 
 @pytest.mark.parametrize("seed", range(300))
-def test_sipp_arrives_as_early_as_a_search_over_every_cell_and_step(seed):
+def test_sipp_arrives_as_early_as_a_search_over_every_cell_and_step(seed, compiled):
     """SIPP (with its bound: no arrival before the goal's last safe interval opens) against a
     breadth-first search of the time-expanded grid, on random grids crossed by random robots,
     some of which work on the goal for a while: the same earliest arrival, and a path that
-    collides with no one."""
+    collides with no one; the compiled search returns the very path of the Python one."""
     import random
 
     rng = random.Random(seed)
@@ -150,7 +167,8 @@ def test_sipp_arrives_as_early_as_a_search_over_every_cell_and_step(seed):
     if table.occupant(start, 0) is not None:
         start = next(c for c in cells if table.occupant(c, 0) is None)
     d = grid.distances_from(goal)
-    path = sipp(grid.neighbors, table, start, 0, goal, d)
+    path = sipp(grid.neighbors, table, start, 0, goal, d, compiled=compiled)
+    assert path == sipp(grid.neighbors, table, start, 0, goal, d, compiled=False)
     expected = _earliest_by_brute_force(grid, table, start, 0, goal, 200)
     if expected is None:
         assert path is None

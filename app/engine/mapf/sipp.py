@@ -18,6 +18,11 @@ deterministic. The later safe intervals of a neighbour are pushed lazily, one at
 cell many robots cross costs only the intervals the search needs. Complexity: O(S log S) for
 S (cell, interval) states reached, each expanded again only when reached strictly earlier.
 
+The search runs compiled (``_sipp.c``: the same states, keys, tie-breaks and pruning, so the
+same path; about 6× faster, measured on the 1,000-robot plans of ``docs/schedule.md``) where the
+install had a C compiler, and as the Python below otherwise; the tests hold the two to the same
+paths and both to a breadth-first search over every cell and step.
+
 :func:`sipp` returns the cells of the path, one per time step from ``t0`` (the start cell at
 ``t0``) to the final arrival, or None when the goal cannot be reached with the others' paths
 as they are (a goal someone rests on for ever, or one walled in by resting agents).
@@ -36,6 +41,15 @@ import numpy.typing as npt
 
 from .reservations import FOREVER, Reservations
 
+try:  # the same search compiled (_sipp.c, built with the package where there is a C compiler)
+    from . import _sipp
+
+    COMPILED = True
+except ImportError:  # pragma: no cover - a build without a compiler: the Python search below
+    COMPILED = False
+"""Whether :func:`sipp` runs the compiled search (it returns the same paths as the Python one)."""
+_KEYS: dict[int, list[int]] = {}  # the cells 0 … size − 1 as objects, for the compiled search's dict lookups
+
 
 class SippStopped(Exception):
     """The search passed its deadline or was cancelled (``reason``: ``time_limit`` or ``cancel``)."""
@@ -48,13 +62,14 @@ class SippStopped(Exception):
 def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0: int, goal: int,
          h: npt.NDArray[np.integer[Any]] | Sequence[int], *, deadline: float | None = None,
          cancel: Callable[[], bool] | None = None, stats: dict[str, int] | None = None,
-         clock: Callable[[], float] = time.perf_counter) -> list[int] | None:
+         clock: Callable[[], float] = time.perf_counter, compiled: bool | None = None) -> list[int] | None:
     """The path of one agent from ``start`` at time ``t0`` to ``goal`` (see the module docstring).
 
     ``neighbors[v]``: the free cells one move from v; ``table``: the other agents' reservations
     (the agent's own future must already be released); ``h[v]``: the exact distance from v to
     the goal (negative: unreachable). ``start`` must be free at ``t0``. Raises
     :class:`SippStopped` at the deadline or on cancel (polled at the first expansion and every 2048 after).
+    ``compiled``: run the compiled search (None: where it was built, :data:`COMPILED`) or the Python one.
     """
     res_starts, res_ends, agents = table.starts, table.ends, table.agents
     empty: list[int] = []
@@ -68,8 +83,23 @@ def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0
     k0 = bisect_left(se, t0)  # the first reserved interval ending at or after t0
     if k0 < len(ss) and ss[k0] <= t0:
         raise ValueError(f"sipp: the start cell {start} is taken at time {t0}")
-    hl = h.tolist() if isinstance(h, np.ndarray) else list(h)
     size = len(neighbors)
+    ready = ge[-1] + 1 if ge else 0
+    if compiled or (compiled is None and COMPILED):
+        if not COMPILED:
+            raise RuntimeError("sipp: the compiled search was not built (a C compiler is needed at install)")
+        keys = _KEYS.get(size)
+        if keys is None:
+            keys = _KEYS[size] = list(range(size))
+        dist: npt.NDArray[np.int32] = np.ascontiguousarray(h, dtype=np.int32)  # (no copy of the grid's own)
+        cells, n, stopped = _sipp.search(neighbors if isinstance(neighbors, list) else list(neighbors), res_starts,
+                                         res_ends, agents, keys, start, t0, goal, dist, ready, k0, deadline, clock, cancel)
+        if stats is not None:
+            stats["expanded"] = stats.get("expanded", 0) + n
+        if stopped:
+            raise SippStopped("time_limit" if stopped == 1 else "cancel")
+        return cells
+    hl = h.tolist() if isinstance(h, np.ndarray) else list(h)
     # No path ends before the goal's last safe interval opens (``ready``), so a state's key is
     # max(t + h, ready): still a lower bound of the arrival, and consistent; ties go to the
     # smaller h. Without the bound (t + h ≥ ready) this is A* deeper first; with it, the search
@@ -77,7 +107,6 @@ def sipp(neighbors: Sequence[Sequence[int]], table: Reservations, start: int, t0
     # wait. In such a tie a state can be reached late before it is reached early, so a state is
     # expanded again when it is reached earlier, and paths are read from immutable nodes
     # (cell, time, parent node), never from a state's latest parent.
-    ready = ge[-1] + 1 if ge else 0
     best: dict[int, int] = {start + size * k0: t0}  # a state (cell v, safe interval k) is v + size·k
     node_cell, node_time, node_parent = [start], [t0], [-1]
     heap: list[tuple[int, ...]] = [(max(t0 + h0, ready), h0, -t0, 0, start, k0, 0, -1, 0, 0, 0, 0)]
@@ -174,4 +203,4 @@ def _path(end: int, cells_of: list[int], times: list[int], parents: list[int], t
     return cells
 
 
-__all__ = ["SippStopped", "sipp"]
+__all__ = ["COMPILED", "SippStopped", "sipp"]
