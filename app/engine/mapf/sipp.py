@@ -19,7 +19,7 @@ cell many robots cross costs only the intervals the search needs. Complexity: O(
 S (cell, interval) states reached, each expanded again only when reached strictly earlier.
 
 The search runs compiled (``_sipp.c``: the same states, keys, tie-breaks and pruning, so the
-same path; about 6× faster, measured on the 1,000-robot plans of ``docs/schedule.md``) where the
+same path; about 5× faster, measured on the 1,000-robot plans of ``docs/schedule.md``) where the
 install had a C compiler, and as the Python below otherwise; the tests hold the two to the same
 paths and both to a breadth-first search over every cell and step.
 
