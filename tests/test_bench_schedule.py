@@ -61,6 +61,23 @@ def test_bench_schedule_prints_and_writes_the_comparison(tmp_path):
     assert "hvbta bench schedule --families generated,chains --sizes 6x12" in text and "vs_dispatcher" in text
 
 
+def test_bench_schedule_on_a_busy_host_still_plans_and_says_how_busy(tmp_path):
+    from app.bench.schedule import busy
+
+    out = CliRunner().invoke(main, ["bench", "schedule", "--families", "generated", "--sizes", "6x12", "--seeds", "1",
+                                    "--no-rounds", "--cpsat-max-tasks", "0", "--busy", "2", "--out", str(tmp_path),
+                                    "--format", "json"])
+    assert out.exit_code == 0, out.output
+    doc = json.loads(out.stdout)
+    assert doc["meta"]["busy"] == 2
+    (row,) = doc["rows"]
+    assert row["status"] == "succeeded" and row["valid"] and isinstance(row["load"], float)
+    assert "2 processes spinning on the CPU" in (tmp_path / "schedule.md").read_text()
+    with busy(1) as spinners:
+        assert spinners[0].poll() is None  # spinning
+    assert spinners[0].poll() is not None  # stopped with the block
+
+
 @pytest.mark.parametrize(("args", "needle"), [
     (["--families", "villas"], "unknown 'villas'"),
     (["--families", ""], "empty list"),
@@ -68,6 +85,8 @@ def test_bench_schedule_prints_and_writes_the_comparison(tmp_path):
     (["--sizes", "6x12,6x12"], "given more than once"),
     (["--seeds", "x"], "not a comma-separated list"),
     (["--cpsat-max-tasks", "-1"], "--cpsat-max-tasks"),
+    (["--busy", "-1"], "--busy"),
+    (["--busy", "65"], "--busy"),
 ])
 def test_bench_schedule_names_a_wrong_option(args, needle, tmp_path):
     out = CliRunner().invoke(main, ["bench", "schedule", "--out", str(tmp_path), *args])

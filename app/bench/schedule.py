@@ -17,16 +17,22 @@ fasten + weld → inspect per module, lifts stacking), planned in the same run b
 Printed per plan and per family: ``continuous ÷ dispatcher`` (the makespan target: median
 ≤ 0.90, never above 1.0), ``continuous ÷ rounds`` for makespan and total suitability (never
 trade fit away: ≥ 0.98), ``÷ CP-SAT``, ``÷ lower bound``, utilisation and the wall time. All
-ratios come from one run on one machine; the load average is printed beside them. Writes
-``schedule.csv`` and ``schedule.md`` to ``--out``.
+ratios come from one run on one machine; the load average is printed beside them. ``--busy N``
+runs N processes that spin on the CPU for the whole run (a loaded host, reproducibly): the plans
+must still be served, and ``degraded`` says which steps of a plan gave up shortening detours to
+stay within its time limit. Writes ``schedule.csv`` and ``schedule.md`` to ``--out``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import os
 import statistics
+import subprocess
+import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +47,7 @@ DEFAULT_OUT = Path("var/evaluation")
 COLUMNS = ["family", "size", "seed", "robots", "tasks", "status", "makespan", "estimated", "dispatcher", "rounds_makespan",
            "cpsat_makespan", "cpsat_status", "lower_bound", "vs_dispatcher", "vs_rounds", "vs_cpsat", "vs_bound",
            "suitability", "rounds_suitability", "fit_vs_rounds", "utilisation", "coordination", "fallbacks", "valid",
-           "seconds", "seconds_schedule", "seconds_paths", "seconds_rounds", "seconds_cpsat"]
+           "degraded", "seconds", "seconds_schedule", "seconds_paths", "seconds_rounds", "seconds_cpsat", "load"]
 
 
 def scenario_of(family: str, robots: int, tasks: int, seed: int) -> dict[str, Any]:
@@ -75,6 +81,8 @@ def compare(doc: dict[str, Any], *, time_limit_s: float, rounds: bool, cpsat_max
                            "utilisation": m.get("utilisation"), "coordination": m["search"].get("mode"),
                            "fallbacks": m["search"].get("fallbacks"),
                            "valid": bool(m["validation"] and m["validation"]["valid"]),
+                           "degraded": ",".join(f"{a}-{'end' if b is None else b}"
+                                                for a, b in m["search"].get("degraded_steps", [])),
                            "seconds": round(seconds, 2), "seconds_schedule": round(plan.stage_seconds.get("assignment", 0), 2),
                            "seconds_paths": round(plan.stage_seconds.get("paths", 0), 2)}
     if rounds:
@@ -134,7 +142,8 @@ def table(rows: list[dict[str, Any]], keys: list[str]) -> str:
 
 
 ROW_KEYS = ["family", "size", "seed", "status", "makespan", "dispatcher", "rounds_makespan", "cpsat_makespan",
-            "vs_dispatcher", "vs_rounds", "vs_cpsat", "vs_bound", "fit_vs_rounds", "utilisation", "seconds"]
+            "vs_dispatcher", "vs_rounds", "vs_cpsat", "vs_bound", "fit_vs_rounds", "utilisation", "degraded", "seconds",
+            "load"]
 SUMMARY_KEYS = ["family", "plans", "succeeded", "median_vs_dispatcher", "max_vs_dispatcher", "median_vs_rounds",
                 "min_fit_vs_rounds", "median_vs_cpsat", "median_vs_bound"]
 
@@ -149,7 +158,8 @@ def write(out: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -> None:
     text = [
         "# Plans over time: the continuous schedule against the dispatcher, the rounds and CP-SAT", "",
         f"Command: `{meta['command']}` — {len(rows)} plans, {meta['elapsed_s']:.0f} s on {meta['cpus']} CPUs, "
-        f"load average {meta['load_before'][0]:.1f} before and {meta['load_after'][0]:.1f} after.", "",
+        f"load average {meta['load_before'][0]:.1f} before and {meta['load_after'][0]:.1f} after"
+        + (f", with {meta['busy']} processes spinning on the CPU throughout." if meta.get("busy") else "."), "",
         "Ratios are makespans of the same site in the same run (`vs_dispatcher`: the plan's makespan on its "
         "collision-free paths ÷ the list-scheduling dispatcher's, which has no collisions; `fit_vs_rounds`: total "
         "suitability ÷ the rounds mode's).", "",
@@ -157,6 +167,19 @@ def write(out: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -> None:
         "## Per plan", "", "```", table(rows, ROW_KEYS), "```", "",
     ]
     (out / "schedule.md").write_text("\n".join(text), encoding="utf-8")
+
+
+@contextlib.contextmanager
+def busy(n: int) -> Iterator[list[subprocess.Popen[bytes]]]:
+    """``n`` processes spinning on the CPU while the block runs (a loaded host)."""
+    spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    try:
+        yield spinners
+    finally:
+        for p in spinners:
+            p.kill()
+        for p in spinners:
+            p.wait()
 
 
 @click.command("schedule")
@@ -173,9 +196,11 @@ def write(out: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -> None:
 @click.option("--quick", is_flag=True, help="Small sizes (generated 10x20,20x40; chains 10x30,20x60) unless --sizes.")
 @click.option("--out", type=click.Path(path_type=Path), default=DEFAULT_OUT, show_default=True,
               help="Directory for schedule.csv and schedule.md (the committed report: --out docs/evaluation).")
+@click.option("--busy", "busy_processes", type=click.IntRange(0, 64), default=0, show_default=True,
+              help="Processes that spin on the CPU during the run: plans on a loaded host.")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
 def command(families: str, sizes: str | None, seeds: str, time_limit: float, rounds: bool, cpsat_max_tasks: int,
-            cpsat_time_limit: float, quick: bool, out: Path, fmt: str) -> None:
+            cpsat_time_limit: float, quick: bool, out: Path, busy_processes: int, fmt: str) -> None:
     """The continuous schedule against the dispatcher, the rounds and CP-SAT (makespan and fit)."""
     chosen = [f.strip() for f in families.split(",") if f.strip()]
     unknown = [f for f in chosen if f not in FAMILIES]
@@ -190,16 +215,16 @@ def command(families: str, sizes: str | None, seeds: str, time_limit: float, rou
     started, load_before = time.perf_counter(), os.getloadavg()
     rows = []
     todo = [(f, r, t, s) for f in chosen for r, t in grid[f] for s in seed_list]
-    with Progress("bench schedule", total=len(todo), unit="sites") as bar:  # one bar on a terminal's stderr
+    with busy(busy_processes), Progress("bench schedule", total=len(todo), unit="sites") as bar:
         for family, r, t, seed in todo:
             bar.note(f"{family} {r}x{t} seed {seed}")
-            rows.append(compare(scenario_of(family, r, t, seed), time_limit_s=time_limit, rounds=rounds,
-                                cpsat_max_tasks=cpsat_max_tasks, cpsat_time_s=cpsat_time_limit, family=family,
-                                seed=seed))
+            row = compare(scenario_of(family, r, t, seed), time_limit_s=time_limit, rounds=rounds,
+                          cpsat_max_tasks=cpsat_max_tasks, cpsat_time_s=cpsat_time_limit, family=family, seed=seed)
+            rows.append({**row, "load": round(os.getloadavg()[0], 1)})
             bar.advance()
     meta: dict[str, Any] = {"command": _command_line(click.get_current_context()),
             "elapsed_s": time.perf_counter() - started, "load_before": load_before, "load_after": os.getloadavg(),
-            "cpus": os.cpu_count()}
+            "cpus": os.cpu_count(), "busy": busy_processes}
     write(out, rows, meta)
     if fmt == "json":
         import json
