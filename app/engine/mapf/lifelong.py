@@ -202,6 +202,8 @@ class _Lifelong:
         self.free: dict[int, int] = {r: 0 for r in self.agents}  # when its last task ended
         self.started: dict[int, int | None] = {r: None for r in self.agents}
         self.active = [r for r in self.agents if self.visits[r]]  # robots with visits left, in order
+        self.vcells = {r: [grid.cell_id(v.cell) for v in self.visits[r]] for r in self.agents}
+        self.cell_of = {v.task: c for r in self.agents for v, c in zip(self.visits[r], self.vcells[r])}
         self.stalled: set[int] = set()  # robots whose goal is walled in by robots at work: re-tried at every event
         self.staged: dict[int, int] = {}  # robot → the cell it waits next to
         self.clear_done = True
@@ -243,8 +245,8 @@ class _Lifelong:
         return self.visits[r][k] if k < len(self.visits[r]) else None
 
     def wants(self, r: int) -> int | None:
-        v = self.visit(r)
-        return self.grid.cell_id(v.cell) if v is not None else None
+        k, cells = self.k[r], self.vcells[r]
+        return cells[k] if k < len(cells) else None
 
     def position(self, r: int, t: int) -> int:
         line = self.path[r]
@@ -365,7 +367,7 @@ class _Lifelong:
         """When robot r's visit v starts on the current paths (None: not on its way to the cell yet,
         or its release is not known yet)."""
         rel = self.release.get(v.task)
-        if rel is None or r in self.stalled or self.path[r][-1] != self.grid.cell_id(v.cell):
+        if rel is None or r in self.stalled or self.path[r][-1] != self.cell_of[v.task]:
             return None
         return max(self.arrival[r], rel, self.free[r])
 
@@ -494,7 +496,7 @@ class _Lifelong:
         """Whether a resting robot may step aside for a detour: it has nothing left to do, is not
         at its next task's cell (waiting for a cell, parked), or that task waits for dependencies."""
         v = self.visit(q)
-        if v is None or self.goal[q] != self.grid.cell_id(v.cell) or q in self.stalled:
+        if v is None or self.goal[q] != self.cell_of[v.task] or q in self.stalled:
             return True
         return v.task not in self.release
 
@@ -561,7 +563,7 @@ class _Lifelong:
         best = None
         for r in self.active:
             v = self.visit(r)
-            if v is None or self.goal[r] != self.grid.cell_id(v.cell):
+            if v is None or self.goal[r] != self.cell_of[v.task]:
                 continue
             s = self.start_of(r, v)
             if s is None:
@@ -579,7 +581,7 @@ class _Lifelong:
         best = end[0] if end is not None else None
         for r in self.active:
             v = self.visit(r)
-            if v is None or (self.goal[r] == self.grid.cell_id(v.cell) and r not in self.stalled):
+            if v is None or (self.goal[r] == self.cell_of[v.task] and r not in self.stalled):
                 continue
             arrive = len(self.path[r]) - 1
             if arrive > t and (best is None or arrive < best):
@@ -593,7 +595,7 @@ class _Lifelong:
         assert s is not None
         self.executed.append(Executed(v.task, r, v.cell, max(self.arrival[r], self.free[r]), self.release[v.task], s, t))
         self.task_end[v.task] = t
-        c = self.grid.cell_id(v.cell)
+        c = self.cell_of[v.task]
         self.pending_cells[c] -= 1
         for d in self.dependants.get(v.task, []):
             self.missing[d] -= 1
@@ -608,7 +610,7 @@ class _Lifelong:
     def _mark_started(self, t: int) -> None:
         for r in self.active:
             v = self.visit(r)
-            if v is None or self.started[r] is not None or self.goal[r] != self.grid.cell_id(v.cell):
+            if v is None or self.started[r] is not None or self.goal[r] != self.cell_of[v.task]:
                 continue
             s = self.start_of(r, v)
             if s is not None and s <= t:
@@ -653,7 +655,7 @@ class _Lifelong:
             self._mark_started(t)
             for r in self.active:
                 v = self.visit(r)
-                while v is not None and self.goal[r] == self.grid.cell_id(v.cell):
+                while v is not None and self.goal[r] == self.cell_of[v.task]:
                     s = self.start_of(r, v)
                     if s is None or s + v.duration != t:
                         break
