@@ -105,6 +105,7 @@ def compare(doc: dict[str, Any], *, time_limit_s: float, rounds: bool, cpsat_max
     row["vs_cpsat"] = ratio(mk, row.get("cpsat_makespan"))
     row["vs_bound"] = ratio(mk, row["lower_bound"])
     row["fit_vs_rounds"] = ratio(row["suitability"], row.get("rounds_suitability"))
+    row["load"] = round(os.getloadavg()[0], 1)  # the machine's, when this site was done
     return row
 
 
@@ -220,7 +221,7 @@ def command(families: str, sizes: str | None, seeds: str, time_limit: float, rou
             bar.note(f"{family} {r}x{t} seed {seed}")
             row = compare(scenario_of(family, r, t, seed), time_limit_s=time_limit, rounds=rounds,
                           cpsat_max_tasks=cpsat_max_tasks, cpsat_time_s=cpsat_time_limit, family=family, seed=seed)
-            rows.append({**row, "load": round(os.getloadavg()[0], 1)})
+            rows.append(row)
             bar.advance()
     meta: dict[str, Any] = {"command": _command_line(click.get_current_context()),
             "elapsed_s": time.perf_counter() - started, "load_before": load_before, "load_after": os.getloadavg(),
