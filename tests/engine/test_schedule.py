@@ -8,6 +8,8 @@ worse nor drops it below the floor, and the epoch matcher reaches the rounds' op
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -243,6 +245,31 @@ def test_a_time_limit_already_out_still_offers_the_first_rule_beside_the_referen
     before = [c for c in full.candidates if "critical-path" in c.generators]
     if offered and before and before[0].fit in FITS[:2]:  # found without the cut binary search: the same
         assert offered[0].seqs == before[0].seqs
+
+
+def test_a_list_schedule_stops_at_its_deadline_and_the_candidates_say_during_which_rule(monkeypatch):
+    import app.engine.schedule.candidates as candidates
+    from app.engine.scenarios import generate
+    from app.engine.schedule.dispatch import RULES, OutOfTime
+
+    p = problem_of(generate(20, 80, seed=1))
+    assert p.m >= 64  # the deadline is read every 64 tasks
+    with pytest.raises(OutOfTime):
+        list_schedule(p, "regret", 0.0, deadline=0.0)
+    check(p, list_schedule(p, "regret", 0.0, deadline=time.perf_counter() + 3600))
+    by_fit = candidates._by_fit
+
+    def second_rule_runs_out(problem, rule, floor, deadline):
+        assert (deadline is None) == (rule == RULES[0])  # the first rule is never cut
+        if rule == RULES[1]:
+            raise OutOfTime(rule)
+        return by_fit(problem, rule, floor, deadline)
+
+    monkeypatch.setattr(candidates, "_by_fit", second_rule_runs_out)
+    cut = schedule_candidates(p, quality_floor=0.97, deadline=time.perf_counter() + 3600)
+    assert cut.stats["stopped"] == f"the time limit stopped the candidates during rule {RULES[1]!r}"
+    named = [g for c in cut.candidates for g in c.generators] + cut.stats.get("dominated", [])
+    assert RULES[0] in " ".join(named) and not any(RULES[2] in g for g in named)
 
 
 def test_repair_moves_tasks_to_better_suited_robots_until_the_floor():

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from .dispatch import RULES, dispatcher, epoch_matcher, list_schedule
+from .dispatch import RULES, OutOfTime, dispatcher, epoch_matcher, list_schedule
 from .problem import ScheduleProblem
 from .search import improve
 from .timing import Sequences, Timing, evaluate
@@ -131,10 +131,11 @@ def repair(problem: ScheduleProblem, seqs: Sequences, floor: float) -> Sequences
 def _by_fit(problem: ScheduleProblem, rule: str, floor: float, deadline: float | None) -> tuple[Sequences, float | None]:
     """The rule's schedule with the smallest weight of :data:`FITS` that reaches the floor, or
     the repaired largest-weight one. The first two weights are tried in turn (most rules reach
-    the floor there), the rest by a binary search that ``deadline`` may cut short."""
+    the floor there), the rest by a binary search that ``deadline`` may cut short; raises
+    :class:`~.dispatch.OutOfTime` when it passes ``deadline`` while scheduling."""
     last: Sequences | None = None
     for fit in FITS[:2]:
-        seqs = list_schedule(problem, rule, fit)
+        seqs = list_schedule(problem, rule, fit, deadline)
         if _total(problem, seqs) >= floor - 1e-9:
             return seqs, fit
     found: tuple[Sequences, float] | None = None
@@ -143,7 +144,7 @@ def _by_fit(problem: ScheduleProblem, rule: str, floor: float, deadline: float |
         if deadline is not None and time.perf_counter() > deadline:
             break
         mid = (lo + hi) // 2
-        seqs = list_schedule(problem, rule, FITS[mid])
+        seqs = list_schedule(problem, rule, FITS[mid], deadline)
         if _total(problem, seqs) >= floor - 1e-9:
             found, hi = (seqs, FITS[mid]), mid - 1
         else:
@@ -153,7 +154,7 @@ def _by_fit(problem: ScheduleProblem, rule: str, floor: float, deadline: float |
     if found is not None:
         return found
     if last is None:
-        last = list_schedule(problem, rule, FITS[-1])
+        last = list_schedule(problem, rule, FITS[-1], deadline)
     fixed = repair(problem, last, floor)
     return (fixed if fixed is not None else last), None
 
@@ -171,8 +172,14 @@ def schedule_candidates(problem: ScheduleProblem, *, quality_floor: float = 0.99
         if n > 0 and deadline is not None and time.perf_counter() > deadline:
             stats["stopped"] = f"the time limit stopped the candidates before rule {rule!r}"
             break
-        seqs, fit = _by_fit(problem, rule, floor, deadline)
+        try:  # the first rule always (a slow machine still gets a fast schedule), the others in time
+            seqs, fit = _by_fit(problem, rule, floor, deadline if n > 0 else None)
+        except OutOfTime:
+            stats["stopped"] = f"the time limit stopped the candidates during rule {rule!r}"
+            break
         found.append((rule, seqs, fit))
+    if "stopped" not in stats and deadline is not None and time.perf_counter() > deadline:
+        stats["stopped"] = "the time limit stopped the candidates before the robot-driven dispatcher"
     if "stopped" not in stats:
         d = dispatcher(problem)
         fixed = repair(problem, d, floor)

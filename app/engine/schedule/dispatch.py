@@ -41,6 +41,7 @@ ready), the epoch matcher one weighted matching per epoch.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -56,6 +57,10 @@ INF = float("inf")
 
 def _as_sequences(lists: list[list[int]]) -> Sequences:
     return tuple(tuple(seq) for seq in lists)
+
+
+class OutOfTime(Exception):
+    """A list schedule passed its deadline (the caller offers fewer candidates)."""
 
 
 class _Builder:
@@ -153,14 +158,18 @@ class _Builder:
                 self._make_ready(s)
 
 
-def list_schedule(problem: ScheduleProblem, rule: str = "critical-path", fit: float = 0.0) -> Sequences:
-    """Task-driven list scheduling by ``rule`` (see the module docstring)."""
+def list_schedule(problem: ScheduleProblem, rule: str = "critical-path", fit: float = 0.0,
+                  deadline: float | None = None) -> Sequences:
+    """Task-driven list scheduling by ``rule`` (see the module docstring). Raises
+    :class:`OutOfTime` past ``deadline`` (a ``time.perf_counter()`` value, read every 64 tasks)."""
     if rule not in RULES:
         raise ValueError(f"rule: must be one of {', '.join(RULES)}, not {rule!r}")
     b = _Builder(problem, fit)
     p = problem
     tail = p.tail
-    for _ in range(p.m):
+    for n in range(p.m):
+        if deadline is not None and n & 63 == 63 and time.perf_counter() > deadline:
+            raise OutOfTime(rule)
         ready = b.ready()
         if not ready:  # cannot happen: the dependencies are acyclic
             raise ValueError("no task is ready: the dependencies have a cycle")
@@ -313,4 +322,4 @@ GENERATORS: dict[str, Callable[[ScheduleProblem], Sequences]] = {
 }
 
 
-__all__ = ["GENERATORS", "RULES", "dispatcher", "dispatcher_timing", "epoch_matcher", "list_schedule"]
+__all__ = ["GENERATORS", "RULES", "OutOfTime", "dispatcher", "dispatcher_timing", "epoch_matcher", "list_schedule"]
