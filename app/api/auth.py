@@ -14,12 +14,21 @@ local read of a few pages; the busy timeout is :data:`INLINE_TIMEOUT_MS`), on
 PostgreSQL on psycopg's async pool (:class:`psycopg_pool.AsyncConnectionPool`, in
 autocommit with a ``statement_timeout``). If that fails for any reason the same
 query runs on the app's engine in a worker thread.
+
+On PostgreSQL the query is most of what the server itself spends on a cached page,
+so it is kept lean: the statement is written with psycopg's positional placeholders
+once (not converted per request), prepared on the server on first use, its rows read
+as plain tuples, on a cursor that each pooled connection keeps (:class:`HeadConnection`),
+with the connection taken and given back by :meth:`~psycopg_pool.AsyncConnectionPool.getconn`
+and :meth:`~psycopg_pool.AsyncConnectionPool.putconn` (the pool still checks what comes back:
+a connection left in a query or broken is closed, not reused).
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import math
 import re
 import time
@@ -84,7 +93,13 @@ HEAD_SQL = (
     "FROM api_keys AS k LEFT JOIN sites AS s ON s.id = :site_id WHERE k.key_hash = :key_hash"
 )
 SITE_SQL = "SELECT s.id AS site_id, s.owner_id, s.revision, s.created_at FROM sites AS s WHERE s.id = :site_id"
-_PG = {sql: re.sub(r":(\w+)", r"%(\1)s", sql) for sql in (HEAD_SQL, SITE_SQL)}
+_PG = {sql: re.sub(r":\w+", "%s", sql) for sql in (HEAD_SQL, SITE_SQL)}
+"""The queries in psycopg's positional form; the parameters in :data:`_PARAMS` order."""
+_PARAMS = {sql: tuple(re.findall(r":(\w+)", sql)) for sql in (HEAD_SQL, SITE_SQL)}
+_COLUMNS = {sql: tuple(column.rsplit(" ", 1)[-1].rsplit(".", 1)[-1]
+                       for column in sql.removeprefix("SELECT ").split(" FROM ", 1)[0].split(", "))
+            for sql in (HEAD_SQL, SITE_SQL)}
+"""The names of the columns each query selects (its rows are read as tuples on PostgreSQL)."""
 _TYPED = {sql: text(sql).columns(**{name: DateTime(timezone=True) for name in ("revoked_at", "last_used_at", "created_at")
                                     if name in sql}) for sql in (HEAD_SQL, SITE_SQL)}
 """The queries with their timestamp columns typed (SQLite stores them as text)."""
@@ -94,7 +109,7 @@ _TIMESTAMPS = frozenset({"revoked_at", "last_used_at", "created_at"})
 
 
 class _Row:
-    """A row of the raw SQLite cursor, read like a psycopg named tuple."""
+    """A row of the raw SQLite or psycopg cursor with its column names (read like a named tuple)."""
 
     def __init__(self, values: dict[str, Any]) -> None:
         self._values = values
@@ -125,6 +140,20 @@ def _head(row: Any, token: str | None) -> tuple[Head, bool]:
     last = _as_utc(m["last_used_at"])
     due = last is None or utcnow() - last > LAST_USED_RESOLUTION
     return Head(Principal(m["key_id"], m["name"], m["role"]), site), due
+
+
+@functools.cache
+def _head_connection() -> type:
+    """:class:`psycopg.AsyncConnection` with the cursor of its head queries (psycopg is imported on first use)."""
+    import psycopg
+
+    class HeadConnection(psycopg.AsyncConnection[Any]):
+        """A pooled connection of the head query, keeping its cursor (a new cursor per query costs
+        as much as the pool's checkout and return together)."""
+
+        head_cursor: psycopg.AsyncCursor[Any] | None = None
+
+    return HeadConnection
 
 
 class HeadReader:
@@ -177,22 +206,31 @@ class HeadReader:
         return _Row({k: _timestamp(v) if k in _TIMESTAMPS else v for k, v in values.items()})
 
     async def _pg(self, sql: str, params: dict[str, Any]) -> Any:
-        from psycopg.rows import namedtuple_row
-        from psycopg_pool import AsyncConnectionPool
-
         loop = asyncio.get_running_loop()
         pool = self._conns.get(loop)
         if pool is None:
-            conninfo = self.engine.url.set(drivername="postgresql").render_as_string(hide_password=False)
-            pool = AsyncConnectionPool(
-                conninfo, min_size=1, max_size=POOL_SIZE, timeout=POOL_TIMEOUT_S, open=False,
-                kwargs={"autocommit": True, "row_factory": namedtuple_row, "connect_timeout": 2,
-                        "options": f"-c statement_timeout={INLINE_TIMEOUT_MS}"})
-            self._conns[loop] = pool
+            pool = self._conns[loop] = self._pg_pool()
             await pool.open(wait=False)
-        async with pool.connection() as conn:
-            cursor = await conn.execute(_PG[sql], params)
-            return await cursor.fetchone()
+        conn = await pool.getconn()
+        try:
+            cursor = conn.head_cursor
+            if cursor is None:
+                cursor = conn.head_cursor = conn.cursor()
+            await cursor.execute(_PG[sql], tuple(params[name] for name in _PARAMS[sql]), prepare=True)
+            row = await cursor.fetchone()
+        finally:
+            await pool.putconn(conn)
+        return None if row is None else _Row(dict(zip(_COLUMNS[sql], row, strict=True)))
+
+    def _pg_pool(self) -> Any:
+        from psycopg.rows import tuple_row
+        from psycopg_pool import AsyncConnectionPool
+
+        conninfo = self.engine.url.set(drivername="postgresql").render_as_string(hide_password=False)
+        return AsyncConnectionPool(
+            conninfo, min_size=1, max_size=POOL_SIZE, timeout=POOL_TIMEOUT_S, open=False, connection_class=_head_connection(),
+            kwargs={"autocommit": True, "row_factory": tuple_row, "connect_timeout": 2,
+                    "options": f"-c statement_timeout={INLINE_TIMEOUT_MS}"})
 
     def _drop(self) -> None:
         """Forget this loop's SQLite connection after a failure (a PostgreSQL pool heals itself)."""

@@ -98,3 +98,30 @@ def test_auth_off_is_loud_and_open(api_sqlite: Api, tmp_path, caplog):
             assert open_api.client.get("/v1/sites").status_code == 200
             assert open_api.client.post("/v1/sites", json={"name": "demo", "width": 3, "height": 3}).status_code == 201
     assert any("HVBTA_AUTH=off" in r.getMessage() for r in caplog.records)
+
+
+def test_a_cached_page_checks_its_key_and_outlives_the_head_querys_connections(api: Api):
+    """A list page served from the page cache still checks its key on every request (revoked: its
+    next request is 401). On PostgreSQL the head query's pooled connections may be ended by the
+    server at any time: the request in flight is answered all the same (the thread path) and the
+    pool replaces them."""
+    from sqlalchemy import text
+
+    key = api.client.post("/v1/keys", json={"name": "crew 8", "role": "manager"}, headers=api.admin).json()
+    headers = {"Authorization": f"Bearer {key['key']}"}
+    site = api.site(headers)
+    url = f"/v1/sites/{site['id']}/tasks"
+    first = api.client.get(url, headers=headers)
+    assert first.status_code == 200
+    if api.backend == "postgres":
+        for _ in range(2):
+            with api.engine.connect() as conn:
+                ended = conn.execute(text("SELECT count(pg_terminate_backend(pid)) FROM pg_stat_activity "
+                                          "WHERE datname = current_database() AND pid <> pg_backend_pid()")).scalar_one()
+            assert ended >= 1
+            for _ in range(3):
+                again = api.client.get(url, headers=headers)
+                assert again.status_code == 200 and again.content == first.content
+    problem(api.client.get(url, headers={"Authorization": "Bearer hvbta_nope"}), 401)
+    assert api.client.delete(f"/v1/keys/{key['id']}", headers=api.admin).status_code == 204
+    problem(api.client.get(url, headers=headers), 401)
