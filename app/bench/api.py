@@ -384,14 +384,30 @@ def ratios(rows: list[Row]) -> list[str]:
 @click.option("--big-site/--no-big-site", default=True, show_default=True,
               help="Also time 2048×2048 sites with 1,048,576 obstacles (create, get, export, list).")
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
+@click.option("--cpu-per-request", is_flag=True,
+              help="Instead: the server's CPU per warm GET of 100 tasks, in µs, in one process with no network "
+                   "(app/bench/read_cpu.py); --requests per round, three rounds, the lowest counts.")
+@click.option("--cpu-client", type=click.Choice(["asgi", "httpx"]), default="asgi", show_default=True,
+              help="With --cpu-per-request: requests straight into the ASGI app, or through httpx's ASGI transport "
+                   "(whose own CPU is then counted too).")
+@click.option("--against", type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="With --cpu-per-request: another checkout of the code (the code before), measured in alternation "
+                   "with this one, a process per run; the table has both and the ratio.")
+@click.option("--pairs", type=click.IntRange(1, 100), default=3, show_default=True,
+              help="With --against: runs of each checkout per backend.")
 def command(backend: str, postgres_url: str, n_requests: int, concurrency: int, bulk_repeats: int, workers: int,
-            big_site: bool, fmt: str) -> None:
+            big_site: bool, fmt: str, cpu_per_request: bool, cpu_client: str, against: Path | None, pairs: int) -> None:
     """Requests/s and p50/p99 latency of the API on SQLite and PostgreSQL (a table)."""
     progress = fmt == "text" and sys.stderr.isatty()
 
     def say(message: str) -> None:
         if progress:
             click.echo(f"… {message}", err=True)
+
+    if cpu_per_request:
+        cpu_command(["sqlite", "postgres"] if backend == "both" else [backend], postgres_url, n_requests, cpu_client,
+                    against, pairs, fmt, say)
+        return
 
     rows: list[Row] = []
     notes: list[str] = []
@@ -426,3 +442,29 @@ def command(backend: str, postgres_url: str, n_requests: int, concurrency: int, 
     load_avg = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     click.echo(f"({os.cpu_count()} CPUs, load average {load_avg:.2f} at the end, {workers} API process"
                f"{'es' if workers > 1 else ''}; client and server on the same machine)")
+
+
+def cpu_command(backends: list[str], postgres_url: str, n_requests: int, client: str, against: Path | None, pairs: int,
+                fmt: str, say: Callable[[str], None]) -> None:
+    """``--cpu-per-request``: this checkout alone (one run per backend), or against another in alternation."""
+    from app.bench import read_cpu
+
+    options = {"requests": n_requests, "postgres_url": postgres_url, "client": client}
+    if against is None:
+        runs = []
+        for name in backends:
+            say(f"{name}: {n_requests} warm GETs of 100 tasks, three rounds")
+            runs.append(read_cpu.run_in(PROJECT_ROOT, name, **options))
+        if fmt == "json":
+            click.echo(json.dumps({"runs": runs}, indent=2))
+            return
+        for run in runs:
+            click.echo(f"{run['backend']}: {run['cpu_us']:.1f} µs of CPU per request ({client}; rounds "
+                       f"{', '.join(f'{v:.1f}' for v in run['cpu_us_rounds'])})")
+        return
+    rows = read_cpu.compare(against, PROJECT_ROOT, backends, pairs, say, **options)
+    if fmt == "json":
+        click.echo(json.dumps({"pairs": rows, "before": str(against), "after": str(PROJECT_ROOT)}, indent=2))
+        return
+    click.echo(f"before: {against}; after: {PROJECT_ROOT}; {n_requests} requests × 3 rounds per run ({client})")
+    click.echo(read_cpu.render(rows))

@@ -76,3 +76,21 @@ def test_bench_api_reports_an_unreachable_postgres():
     assert result.exit_code == 0, result.output
     report = json.loads(result.stdout)
     assert report["rows"] == [] and report["notes"][0].startswith("postgres skipped: cannot create a database")
+
+
+@pytest.mark.slow
+def test_bench_api_cpu_per_request_of_this_checkout_and_against_another(tmp_path):
+    """``--cpu-per-request`` measures the warm page in a process of its own (the app of the checkout it is
+    given, checked by where ``app`` was imported from); ``--against`` alternates two checkouts (here this
+    one twice) and gives the ratio."""
+    from app.config import PROJECT_ROOT
+
+    result = CliRunner().invoke(command, ["--cpu-per-request", "--backend", "sqlite", "--requests", "100", "--format", "json"])
+    assert result.exit_code == 0, result.output
+    (run,) = json.loads(result.stdout)["runs"]
+    assert run["backend"] == "sqlite" and run["code"] == str(PROJECT_ROOT) and run["requests"] == 100
+    assert len(run["cpu_us_rounds"]) == 3 and run["cpu_us"] == min(run["cpu_us_rounds"]) > 0 and run["page_bytes"] > 10_000
+    result = CliRunner().invoke(command, ["--cpu-per-request", "--backend", "sqlite", "--requests", "100", "--against",
+                                          str(PROJECT_ROOT), "--pairs", "1"])
+    assert result.exit_code == 0, result.output
+    assert "sqlite: median" in result.output and "after/before" in result.output
