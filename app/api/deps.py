@@ -97,9 +97,21 @@ def _path_site_id(request: Request) -> int | None:
     return None
 
 
+HEAD_SCOPE_KEY = "hvbta.head"
+"""Where the request's :class:`Head` is kept in its ASGI scope once read."""
+
+
 async def get_head(request: Request) -> Head:
-    """The head query of this request (run once; every dependency below shares it). The bearer
-    scheme is declared in the OpenAPI document (:mod:`app.api.openapi`)."""
+    """The head query of this request (run once; every dependency below shares it, also those that
+    call it directly rather than depend on it). The bearer scheme is declared in the OpenAPI
+    document (:mod:`app.api.openapi`)."""
+    head: Head | None = request.scope.get(HEAD_SCOPE_KEY)
+    if head is None:
+        head = request.scope[HEAD_SCOPE_KEY] = await _read_head(request)
+    return head
+
+
+async def _read_head(request: Request) -> Head:
     token = None
     if request.app.state.settings.auth != "off":
         scheme, _, token = (request.headers.get("authorization") or "").partition(" ")
@@ -145,7 +157,10 @@ def visible(site: _Owned | None, user: Principal) -> bool:
 # --------------------------------------------------------------------------- the site
 
 
-async def get_site_head(site_id: SiteId, head: HeadDep) -> SiteHead:
+async def get_site_head(site_id: SiteId, request: Request) -> SiteHead:
+    """The path's site as the caller may see it. It calls :func:`get_head` itself instead of depending
+    on it: one dependency fewer to resolve costs every site request less than the query itself."""
+    head = await get_head(request)
     assert head.principal is not None
     if head.site is None or head.site.id != site_id or not visible(head.site, head.principal):
         raise not_found(f"site {site_id}")
