@@ -75,3 +75,10 @@ def api_sqlite(sqlite_url: str, engines: dict[str, Engine], tmp_path: Path) -> I
     """Like ``api``, on SQLite only."""
     with make_api("sqlite", sqlite_url, _engine(engines, sqlite_url), tmp_path) as harness:
         yield harness
+
+
+@pytest.fixture
+def api_postgres(migrated_postgres_url: str, engines: dict[str, Engine], tmp_path: Path) -> Iterator[Api]:
+    """Like ``api``, on PostgreSQL only (for what only it has, such as its statement timeout)."""
+    with make_api("postgres", migrated_postgres_url, _engine(engines, migrated_postgres_url), tmp_path) as harness:
+        yield harness

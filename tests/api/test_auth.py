@@ -125,3 +125,38 @@ def test_a_cached_page_checks_its_key_and_outlives_the_head_querys_connections(a
     problem(api.client.get(url, headers={"Authorization": "Bearer hvbta_nope"}), 401)
     assert api.client.delete(f"/v1/keys/{key['id']}", headers=api.admin).status_code == 204
     problem(api.client.get(url, headers=headers), 401)
+
+
+@pytest.mark.postgres
+def test_a_head_query_held_up_past_its_timeout_is_answered_by_the_thread_path(api_postgres: Api):
+    """The head query in the loop gives up after its ``statement_timeout`` (a table locked by another
+    transaction); the same query then waits in a worker thread, the request is answered once the lock
+    is gone, and the pooled connection that timed out serves the next requests."""
+    api = api_postgres
+    import threading
+    import time
+
+    from sqlalchemy import text
+
+    site = api.site(api.admin)
+    url = f"/v1/sites/{site['id']}/tasks"
+    assert api.client.get(url, headers=api.admin).status_code == 200
+    locked, release = threading.Event(), threading.Event()
+
+    def hold() -> None:
+        with api.engine.connect() as conn, conn.begin():
+            conn.execute(text("LOCK TABLE api_keys IN ACCESS EXCLUSIVE MODE"))
+            locked.set()
+            release.wait(10)
+            time.sleep(0.3)  # past the head query's 50 ms
+
+    holder = threading.Thread(target=hold)
+    holder.start()
+    assert locked.wait(10)
+    release.set()
+    started = time.monotonic()
+    held_up = api.client.get(url, headers=api.admin)
+    holder.join()
+    assert held_up.status_code == 200 and time.monotonic() - started >= 0.2
+    for _ in range(3):
+        assert api.client.get(url, headers=api.admin).status_code == 200
