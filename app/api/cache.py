@@ -2,9 +2,27 @@
 
 from __future__ import annotations
 
+import gzip
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
+
+GZIP_MIN_BYTES = 4096
+"""Answers from this size on are gzip-compressed for clients that accept it (never an event stream)."""
+GZIP_LEVEL = 9
+"""The compression level of gzipped answers (Starlette's ``GZipMiddleware`` default)."""
+GZIP_THREAD_BYTES = 128 * 1024
+"""Bodies from this size on are compressed in a worker thread (as ``GZipMiddleware`` does)."""
+
+
+def accepts_gzip(accept_encoding: str) -> bool:
+    """Whether a request's ``Accept-Encoding`` takes gzip, by the rule of ``GZipMiddleware``."""
+    return "gzip" in accept_encoding
+
+
+def gzipped(body: bytes) -> bytes:
+    """``body`` gzip-compressed (no timestamp: the same body always gives the same bytes)."""
+    return gzip.compress(body, compresslevel=GZIP_LEVEL, mtime=0)
 
 
 class PageCache:

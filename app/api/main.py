@@ -31,7 +31,7 @@ from starlette.routing import compile_path
 from app.api import docs, errors, routes
 from app.api import openapi as openapi_document
 from app.api.auth import HeadReader
-from app.api.cache import PageCache
+from app.api.cache import GZIP_MIN_BYTES, PageCache
 from app.api.methods import AllowedMethods, Dashboard
 from app.api.middleware import BodySizeLimit, CatchErrors, Idempotency
 from app.api.routes import health
@@ -39,8 +39,6 @@ from app.config import Settings, get_settings
 from app.db import engine_from_settings
 
 API_PREFIX = "/v1"
-GZIP_MIN_BYTES = 4096
-"""Answers from this size on are gzip-compressed for clients that accept it (never an event stream)."""
 
 
 def routers() -> tuple[APIRouter, ...]:
@@ -123,7 +121,7 @@ def create_app(settings: Settings | None = None, *, engine: Engine | None = None
     app.openapi = openapi  # type: ignore[method-assign]
     app.add_middleware(CatchErrors)  # innermost: inside CORS, the body limit and idempotency
     app.add_middleware(Idempotency)  # records answers before they are compressed
-    app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES)
+    app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES)  # a cached list page comes gzipped already
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(AllowedMethods)
     if settings.cors_origins:

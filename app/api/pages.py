@@ -17,10 +17,12 @@ from sqlmodel import Session, SQLModel
 from starlette.concurrency import run_in_threadpool
 
 from app.api.auth import SiteHead
+from app.api.cache import GZIP_MIN_BYTES, GZIP_THREAD_BYTES, accepts_gzip, gzipped
 from app.api.deps import Page, request_slot
 from app.db import table_of
 
 P = TypeVar("P", bound=BaseModel)
+GZIP_HEADERS = {"Content-Encoding": "gzip", "Vary": "Accept-Encoding"}
 
 
 def page_of(session: Session, model: type[SQLModel], where: Sequence[ColumnElement[bool]], page: Page,
@@ -47,7 +49,9 @@ async def site_list_page(request: Request, kind: str, model: type[SQLModel], pag
 
     Cached per process under the site's revision (:class:`app.api.cache.PageCache`): a
     hit costs no trip to the thread pool; a miss reads the page in one trip, holding a
-    request slot.
+    request slot. A client that accepts gzip gets the page's gzipped bytes, cached beside
+    it, so the page is compressed once rather than by ``GZipMiddleware`` for every request
+    (which passes an answer with its ``Content-Encoding`` set as it is).
     """
     key = (kind, site.id, str(site.created), site.revision, status, type_, page.limit, page.offset)
     cache = request.app.state.page_cache
@@ -66,4 +70,17 @@ async def site_list_page(request: Request, kind: str, model: type[SQLModel], pag
 
         async with request_slot(request):
             body = await run_in_threadpool(cache.get_or_make, key, make)
+    if len(body) >= GZIP_MIN_BYTES and accepts_gzip(request.headers.get("accept-encoding", "")):
+        packed_key = (*key, "gzip")
+        packed = cache.get(packed_key)
+        if packed is None:
+
+            def pack(plain: bytes = body) -> bytes:
+                return gzipped(plain)
+
+            if len(body) < GZIP_THREAD_BYTES:
+                packed = cache.get_or_make(packed_key, pack)
+            else:
+                packed = await run_in_threadpool(cache.get_or_make, packed_key, pack)
+        return Response(packed, media_type="application/json", headers=GZIP_HEADERS)
     return Response(body, media_type="application/json")

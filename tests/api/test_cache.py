@@ -40,3 +40,31 @@ def test_page_cache_is_bounded_in_bytes():
     assert cache.get_or_make(0, lambda: b"made again") == b"made again"
     assert cache.get_or_make("big", lambda: b"x" * 101) == b"x" * 101
     assert cache.get_or_make("big", lambda: b"not kept") == b"not kept"  # over an eighth: not cached
+
+
+def test_a_large_cached_page_is_gzipped_once_and_its_bytes_kept(api: Api):
+    """A page from GZIP_MIN_BYTES on, to a client that accepts gzip: the cached page's gzipped bytes
+    (cached beside it, so the next request compresses nothing), ``Vary: Accept-Encoding`` as the
+    middleware sets it; the same JSON as the plain answer; a write makes new bytes."""
+    from app.api.cache import GZIP_MIN_BYTES, gzipped
+
+    site = api.site(api.admin)
+    tasks = [{"name": f"t{i}", "location": [i % 10, i // 10 + 6]} for i in range(40)]
+    assert api.client.post(f"/v1/sites/{site['id']}/tasks/bulk", json={"tasks": tasks}, headers=api.admin).status_code == 201
+    url = f"/v1/sites/{site['id']}/tasks"
+    cache: PageCache = api.app.state.page_cache
+    plain = api.client.get(url, params={"limit": 100}, headers=api.admin | {"Accept-Encoding": "identity"})
+    assert len(plain.content) >= GZIP_MIN_BYTES and "content-encoding" not in plain.headers
+    assert plain.headers["vary"] == "Accept-Encoding"
+    packed = [api.client.get(url, params={"limit": 100}, headers=api.admin | {"Accept-Encoding": "gzip"}) for _ in range(2)]
+    hits = cache.hits
+    third = api.client.get(url, params={"limit": 100}, headers=api.admin | {"Accept-Encoding": "gzip"})
+    assert cache.hits == hits + 2  # the page and its gzipped bytes
+    for answer in [*packed, third]:
+        assert answer.headers["content-encoding"] == "gzip" and answer.headers["vary"] == "Accept-Encoding"
+        assert answer.content == plain.content and answer.json()["total"] == 40  # httpx decodes gzip
+    assert int(third.headers["content-length"]) == len(gzipped(plain.content)) < len(plain.content) // 3
+    task_id = plain.json()["data"][0]["id"]
+    assert api.client.patch(f"{url}/{task_id}", json={"priority": 7}, headers=api.admin).status_code == 200
+    changed = api.client.get(url, params={"limit": 100}, headers=api.admin | {"Accept-Encoding": "gzip"})
+    assert changed.headers["content-encoding"] == "gzip" and changed.json()["data"][0]["priority"] == 7
