@@ -387,9 +387,9 @@ def ratios(rows: list[Row]) -> list[str]:
 @click.option("--cpu-per-request", is_flag=True,
               help="Instead: the server's CPU per warm GET of 100 tasks, in µs, in one process with no network "
                    "(app/bench/read_cpu.py); --requests per round, three rounds, the lowest counts.")
-@click.option("--cpu-client", type=click.Choice(["asgi", "httpx"]), default="asgi", show_default=True,
+@click.option("--cpu-client", type=click.Choice(["asgi", "httpx", "httpx-gzip"]), default="asgi", show_default=True,
               help="With --cpu-per-request: requests straight into the ASGI app, or through httpx's ASGI transport "
-                   "(whose own CPU is then counted too).")
+                   "(whose own CPU is then counted too), without gzip or with httpx's own Accept-Encoding (gzip).")
 @click.option("--against", type=click.Path(exists=True, file_okay=False, path_type=Path),
               help="With --cpu-per-request: another checkout of the code (the code before), measured in alternation "
                    "with this one, a process per run; the table has both and the ratio.")

@@ -118,11 +118,11 @@ async def _measure(app: Any, key: str, requests: int, rounds: int, warmup: int, 
         if status != 200 or len(document["data"]) != TASKS or document["total"] != TASKS:
             raise RuntimeError(f"the page: {status} {page[:300]!r}")
 
-        if client == "httpx":
+        if client in ("httpx", "httpx-gzip"):
             import httpx
 
-            http = httpx.AsyncClient(transport=httpx.ASGITransport(app=app), base_url="http://bench",
-                                     headers=auth | {"Accept-Encoding": "identity"})  # as the ASGI caller: no gzip
+            encoding = {} if client == "httpx-gzip" else {"Accept-Encoding": "identity"}  # as the ASGI caller: no gzip
+            http = httpx.AsyncClient(transport=httpx.ASGITransport(app=app), base_url="http://bench", headers=auth | encoding)
 
             async def get() -> tuple[int, bytes]:
                 answer = await http.get(path, params={"limit": TASKS})
@@ -307,7 +307,7 @@ def _main() -> None:
     parser.add_argument("--warmup", type=int, default=300)
     parser.add_argument("--postgres-url", default=DEFAULT_POSTGRES)
     parser.add_argument("--loop", choices=["uvloop", "asyncio"], default="uvloop")
-    parser.add_argument("--client", choices=["asgi", "httpx"], default="asgi")
+    parser.add_argument("--client", choices=["asgi", "httpx", "httpx-gzip"], default="asgi")
     parser.add_argument("--profile", metavar="FILE", help="profile the measured rounds: FILE.prof (cProfile) or FILE.txt "
                                                           "(pyinstrument, if installed); use --rounds 1 with .txt")
     args = parser.parse_args()
