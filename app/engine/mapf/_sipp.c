@@ -289,7 +289,7 @@ static PyObject *search(PyObject *self, PyObject *args) {
         Entry e;
         heap_pop(&s.heap, &e);
         if (e.cu >= 0) { /* a lazy continuation */
-            if (move(&s, e.cu, e.cg, e.clatest, e.cnext, e.cagent, e.v, e.k, h[e.v]) < 0) goto fail;
+            if (move(&s, e.cu, e.cg, e.clatest, e.cnext, e.cagent, e.v, e.k, h[e.v]) < 0) goto nomem;
             if (PyErr_Occurred()) goto fail;
             continue;
         }
