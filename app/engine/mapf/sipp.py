@@ -21,7 +21,8 @@ S (cell, interval) states reached, each expanded again only when reached strictl
 The search runs compiled (``_sipp.c``: the same states, keys, tie-breaks and pruning, so the
 same path; about 5× faster, measured on the 1,000-robot plans of ``docs/schedule.md``) where the
 install had a C compiler, and as the Python below otherwise; the tests hold the two to the same
-paths and both to a breadth-first search over every cell and step.
+paths and both to a breadth-first search over every cell and step. A change to the search is
+made in both, and ``pip install -e .`` (``bash scripts/test`` does it) rebuilds the extension.
 
 :func:`sipp` returns the cells of the path, one per time step from ``t0`` (the start cell at
 ``t0``) to the final arrival, or None when the goal cannot be reached with the others' paths
