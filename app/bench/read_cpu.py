@@ -25,7 +25,6 @@ import gc
 import importlib
 import json
 import os
-import secrets
 import statistics
 import subprocess
 import sys
@@ -35,7 +34,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-DEFAULT_POSTGRES = os.environ.get("HVBTA_TEST_POSTGRES_URL", "postgresql://postgres@127.0.0.1:5432/postgres")
+from app.bench.api import DEFAULT_POSTGRES, postgres_database
+
 TASKS = 100
 PAGE = f"limit={TASKS}"
 
@@ -189,22 +189,6 @@ class _Profiler:
             self._profile.dump_stats(self.path)
 
 
-def _postgres_database(admin_url: str) -> tuple[str, Callable[[], None]]:
-    import psycopg
-
-    from app.config import normalize_database_url
-
-    name = f"hvbta_cpu_{secrets.token_hex(4)}"
-    with psycopg.connect(admin_url, autocommit=True, connect_timeout=5) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-
-    def drop() -> None:
-        with psycopg.connect(admin_url, autocommit=True, connect_timeout=5) as conn:
-            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
-
-    return normalize_database_url(admin_url.rsplit("/", 1)[0] + "/" + name), drop
-
-
 def measure(backend: str, *, requests: int = 3000, rounds: int = 3, warmup: int = 300,
             postgres_url: str = DEFAULT_POSTGRES, loop: str = "uvloop", client: str = "asgi",
             profile: str | None = None) -> dict[str, Any]:
@@ -221,7 +205,7 @@ def measure(backend: str, *, requests: int = 3000, rounds: int = 3, warmup: int 
         drop: Callable[[], None] = lambda: None  # noqa: E731
         url = f"sqlite:///{tmp}/bench.db"
         if backend == "postgres":
-            url, drop = _postgres_database(postgres_url)
+            url, drop = postgres_database(postgres_url)
         try:
             migrate(url)
             settings = Settings(database_url=url, data_dir=Path(tmp), auth="on")
