@@ -202,8 +202,7 @@ class _Lifelong:
         self.free: dict[int, int] = {r: 0 for r in self.agents}  # when its last task ended
         self.started: dict[int, int | None] = {r: None for r in self.agents}
         self.active = [r for r in self.agents if self.visits[r]]  # robots with visits left, in order
-        self.vcells = {r: [grid.cell_id(v.cell) for v in self.visits[r]] for r in self.agents}
-        self.cell_of = {v.task: c for r in self.agents for v, c in zip(self.visits[r], self.vcells[r])}
+        self.cell_of = {v.task: grid.cell_id(v.cell) for r in self.agents for v in self.visits[r]}  # task → its cell
         self.stalled: set[int] = set()  # robots whose goal is walled in by robots at work: re-tried at every event
         self.staged: dict[int, int] = {}  # robot → the cell it waits next to
         self.clear_done = True
@@ -245,8 +244,8 @@ class _Lifelong:
         return self.visits[r][k] if k < len(self.visits[r]) else None
 
     def wants(self, r: int) -> int | None:
-        k, cells = self.k[r], self.vcells[r]
-        return cells[k] if k < len(cells) else None
+        v = self.visit(r)
+        return self.cell_of[v.task] if v is not None else None
 
     def position(self, r: int, t: int) -> int:
         line = self.path[r]
