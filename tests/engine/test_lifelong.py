@@ -109,7 +109,7 @@ def _earliest_by_brute_force(grid: Grid, table: Reservations, start: int, t0: in
         return table.occupant(c, t) is None
 
     def rests_from(t: int) -> bool:
-        starts, ends, _ = table.intervals(goal)
+        _, ends, _ = table.intervals(goal)
         return all(e < t for e in ends)
 
     layer = {start}
