@@ -29,7 +29,6 @@ from starlette.concurrency import run_in_threadpool
 
 from app import documents
 from app.api.auth import ANONYMOUS, Head, Principal, SiteHead
-from app.api.cache import PageCache
 from app.api.errors import ProblemError, not_found
 from app.config import Settings
 from app.models import Robot, Site, Task
@@ -98,27 +97,36 @@ def _path_site_id(request: Request) -> int | None:
 
 
 HEAD_SCOPE_KEY = "hvbta.head"
-"""Where the request's :class:`Head` is kept in its ASGI scope once read."""
+"""Where the request's :class:`Head` is kept in its ASGI scope once read, with the site id it was read for."""
 
 
 async def get_head(request: Request) -> Head:
     """The head query of this request (run once; every dependency below shares it, also those that
     call it directly rather than depend on it). The bearer scheme is declared in the OpenAPI
     document (:mod:`app.api.openapi`)."""
-    head: Head | None = request.scope.get(HEAD_SCOPE_KEY)
-    if head is None:
-        head = request.scope[HEAD_SCOPE_KEY] = await _read_head(request)
+    return await head_for(request, _path_site_id(request))
+
+
+async def head_for(request: Request, site_id: int | None) -> Head:
+    """The caller of ``request`` and site ``site_id``: read once per request (kept in its scope, so the
+    answer cache in front of the routes and the routes' dependencies share one query). A request
+    without a bearer key, or with an unknown or revoked one, is refused (401)."""
+    kept: tuple[int | None, Head] | None = request.scope.get(HEAD_SCOPE_KEY)
+    if kept is not None and kept[0] == site_id:
+        return kept[1]
+    head = await _read_head(request, site_id)
+    request.scope[HEAD_SCOPE_KEY] = (site_id, head)
     return head
 
 
-async def _read_head(request: Request) -> Head:
+async def _read_head(request: Request, site_id: int | None) -> Head:
     token = None
     if request.app.state.settings.auth != "off":
         scheme, _, token = (request.headers.get("authorization") or "").partition(" ")
         token = token.strip()
         if scheme.lower() != "bearer" or not token:
             raise ProblemError(401, "send an API key as 'Authorization: Bearer <key>'", headers=UNAUTHORIZED_HEADERS)
-    head = await request.app.state.head_reader.read(token, _path_site_id(request))
+    head = await request.app.state.head_reader.read(token, site_id)
     if head.principal is None:
         raise ProblemError(401, "the API key is unknown or revoked", headers=UNAUTHORIZED_HEADERS)
     return head
@@ -229,9 +237,3 @@ async def get_page(
 
 PageDep = Annotated[Page, Depends(get_page)]
 
-
-async def get_page_cache(request: Request) -> PageCache:
-    return request.app.state.page_cache
-
-
-PageCacheDep = Annotated[PageCache, Depends(get_page_cache)]

@@ -28,13 +28,13 @@ from fastapi.staticfiles import StaticFiles
 from sqlalchemy import Engine
 from starlette.routing import compile_path
 
+from app import app_version
 from app.api import docs, errors, routes
 from app.api import openapi as openapi_document
 from app.api.auth import HeadReader
-from app.api.cache import GZIP_MIN_BYTES, PageCache
+from app.api.cache import GZIP_MIN_BYTES, AnswerCache, Answers
 from app.api.methods import AllowedMethods, Dashboard
 from app.api.middleware import BodySizeLimit, CatchErrors, Idempotency
-from app.api.routes import health
 from app.config import Settings, get_settings
 from app.db import engine_from_settings
 
@@ -96,7 +96,7 @@ def create_app(settings: Settings | None = None, *, engine: Engine | None = None
         lifespan=lifespan,
         title="HVBTA",
         summary="Hybrid Voting-Based Task Assignment for robotic modular construction.",
-        version=health._version(),
+        version=app_version(),
         generate_unique_id_function=operation_id,
         openapi_url=f"{API_PREFIX}/openapi.json",
         docs_url=None,
@@ -106,8 +106,8 @@ def create_app(settings: Settings | None = None, *, engine: Engine | None = None
     app.state.settings = settings
     app.state.engine = engine if engine is not None else engine_from_settings(settings)
     app.state.db_slots = weakref.WeakKeyDictionary()
-    app.state.page_cache = PageCache(settings.page_cache_bytes)
     app.state.head_reader = HeadReader(app.state.engine)
+    app.state.answers = Answers(settings.page_cache_bytes)
     errors.install(app)
     for router in ROUTERS:
         mount(app, router)
@@ -121,8 +121,9 @@ def create_app(settings: Settings | None = None, *, engine: Engine | None = None
     app.openapi = openapi  # type: ignore[method-assign]
     app.add_middleware(CatchErrors)  # innermost: inside CORS, the body limit and idempotency
     app.add_middleware(Idempotency)  # records answers before they are compressed
-    app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES)  # a cached list page comes gzipped already
+    app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(AnswerCache, answers=app.state.answers)  # keeps answers as sent (gzipped or not)
     app.add_middleware(AllowedMethods)
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"],

@@ -30,7 +30,7 @@ class PathMethods:
 
     def __init__(self, document: dict[str, Any]) -> None:
         self.literal: dict[str, list[str]] = {}
-        self.templates: list[tuple[re.Pattern[str], int, list[str]]] = []
+        self.templates: dict[int, list[tuple[re.Pattern[str], int, list[str]]]] = {}  # by the number of "/"
         for path, operations in document.get("paths", {}).items():
             methods = sorted(m.upper() for m in operations if m.upper() in
                              {"GET", "POST", "PUT", "PATCH", "DELETE"})
@@ -38,7 +38,7 @@ class PathMethods:
             if "{" in path:
                 pattern = re.compile("^" + re.sub(r"\\\{[^}]+\\\}", "[^/]+", re.escape(path)) + "$")
                 literal = sum(1 for part in path.split("/") if part and "{" not in part)
-                self.templates.append((pattern, literal, methods))
+                self.templates.setdefault(path.count("/"), []).append((pattern, literal, methods))
             else:
                 self.literal[path] = methods
 
@@ -47,7 +47,8 @@ class PathMethods:
         with the most literal segments (``/sites/{id}/robots/bulk`` over ``/sites/{id}/robots/{robot_id}``)."""
         if path in self.literal:
             return self.literal[path]
-        matching = [(literal, methods) for pattern, literal, methods in self.templates if pattern.match(path)]
+        matching = [(literal, methods) for pattern, literal, methods in self.templates.get(path.count("/"), ())
+                    if pattern.match(path)]
         if not matching:
             return None
         best = max(literal for literal, _ in matching)

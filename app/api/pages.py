@@ -1,4 +1,4 @@
-"""Pages of a list: ``{data, total, limit, offset}`` in one query; robot and task pages cached.
+"""Pages of a list: ``{data, total, limit, offset}`` in one query; robot and task pages bound to the site's revision.
 
 Rows are read as plain mappings (no ORM objects) and validated into the public
 model in one pydantic call; ``total`` comes from ``count(*) OVER ()`` in the same
@@ -17,12 +17,11 @@ from sqlmodel import Session, SQLModel
 from starlette.concurrency import run_in_threadpool
 
 from app.api.auth import SiteHead
-from app.api.cache import GZIP_MIN_BYTES, GZIP_THREAD_BYTES, accepts_gzip, gzipped
+from app.api.cache import revision_bound
 from app.api.deps import Page, request_slot
 from app.db import table_of
 
 P = TypeVar("P", bound=BaseModel)
-GZIP_HEADERS = {"Content-Encoding": "gzip", "Vary": "Accept-Encoding"}
 
 
 def page_of(session: Session, model: type[SQLModel], where: Sequence[ColumnElement[bool]], page: Page,
@@ -43,44 +42,29 @@ def page_of(session: Session, model: type[SQLModel], where: Sequence[ColumnEleme
     return page_model.model_validate({"data": data, "total": count, "limit": page.limit, "offset": page.offset})
 
 
-async def site_list_page(request: Request, kind: str, model: type[SQLModel], page_model: type[P],
+async def site_list_page(request: Request, model: type[SQLModel], page_model: type[P],
                          site: SiteHead, page: Page, status: str | None, type_: str | None) -> Response:
-    """A page of the site's robots or tasks (``kind``), filtered by status and type.
+    """A page of the site's robots or tasks (``model``), filtered by status and type.
 
-    Cached per process under the site's revision (:class:`app.api.cache.PageCache`): a
-    hit costs no trip to the thread pool; a miss reads the page in one trip, holding a
-    request slot. A client that accepts gzip gets the page's gzipped bytes, cached beside
-    it, so the page is compressed once rather than by ``GZipMiddleware`` for every request
-    (which passes an answer with its ``Content-Encoding`` set as it is).
+    The answer is bound to the site's revision (:func:`app.api.cache.revision_bound`): it
+    carries the revision's ETag, a request that names it is answered ``304``, and the
+    answer cache in front of the routes sends it again while the revision holds. The
+    page is read in one trip to the thread pool, holding a request slot.
     """
-    key = (kind, site.id, str(site.created), site.revision, status, type_, page.limit, page.offset)
-    cache = request.app.state.page_cache
-    body = cache.get(key)
-    if body is None:
+    headers, not_modified = revision_bound(request, site)
+    if not_modified:
+        return Response(status_code=304, headers=headers)
 
-        def make() -> bytes:
-            table = table_of(model)
-            where = [table.c.site_id == site.id]
-            if status is not None:
-                where.append(table.c.status == status)
-            if type_ is not None:
-                where.append(table.c.type == type_)
-            with Session(request.app.state.engine) as session:
-                return page_of(session, model, where, page, page_model).model_dump_json().encode()
+    def make() -> bytes:
+        table = table_of(model)
+        where = [table.c.site_id == site.id]
+        if status is not None:
+            where.append(table.c.status == status)
+        if type_ is not None:
+            where.append(table.c.type == type_)
+        with Session(request.app.state.engine) as session:
+            return page_of(session, model, where, page, page_model).model_dump_json().encode()
 
-        async with request_slot(request):
-            body = await run_in_threadpool(cache.get_or_make, key, make)
-    if len(body) >= GZIP_MIN_BYTES and accepts_gzip(request.headers.get("accept-encoding", "")):
-        packed_key = (*key, "gzip")
-        packed = cache.get(packed_key)
-        if packed is None:
-
-            def pack(plain: bytes = body) -> bytes:
-                return gzipped(plain)
-
-            if len(body) < GZIP_THREAD_BYTES:
-                packed = cache.get_or_make(packed_key, pack)
-            else:
-                packed = await run_in_threadpool(cache.get_or_make, packed_key, pack)
-        return Response(packed, media_type="application/json", headers=GZIP_HEADERS)
-    return Response(body, media_type="application/json")
+    async with request_slot(request):
+        body = await run_in_threadpool(make)
+    return Response(body, media_type="application/json", headers=headers)

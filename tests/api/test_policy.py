@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 from fastapi.routing import APIRoute
@@ -118,7 +119,6 @@ def test_every_route_applies_the_policy():
 
 def test_every_route_module_is_found_and_no_request_matches_two_modules():
     import pkgutil
-    import re
 
     from app.api import routes
 
@@ -155,3 +155,29 @@ def test_the_policy_itself():
         json_policy.loads("[" * 5000 + "]" * 5000)
     with pytest.raises(json.JSONDecodeError):
         json_policy.loads("{not json")
+
+
+def test_a_path_of_another_shape_is_never_one_a_route_matches(api: Api):
+    """The shape check before a route's regular expression only turns away paths the expression would refuse:
+    every route's path with its parameters filled in (and altered: a segment more or fewer, other text
+    around it) is matched by the same routes with and without the check."""
+    from starlette.routing import Match, Route
+
+    from app.api.routing import PathShape
+
+    routes = [r for r in api.app.routes if isinstance(r, PolicyRoute)]
+    paths = set()
+    for route in routes:
+        for value in ("1", "2147483647", "me", "bulk", "a b", "é"):
+            filled = re.sub(r"\{[^}]+\}", value, route.path)
+            paths |= {filled, filled + "/", filled + "/x", filled.rsplit("/", 1)[0], "/x" + filled, filled + "x",
+                      filled.replace("/v1/", "/v2/"), filled.replace("/", "//", 2)}
+    for path in sorted(paths):
+        scope = {"type": "http", "path": path, "root_path": "", "method": "GET"}
+        with_check = [r.path for r in routes if r.matches(scope)[0] is not Match.NONE]
+        without = [r.path for r in routes if Route.matches(r, scope)[0] is not Match.NONE]
+        assert with_check == without, path
+    assert PathShape.of("/v1/sites/{site_id}/tasks") == PathShape(4, "/v1/sites/", "/tasks")
+    assert PathShape.of("/files/{rest:path}") is None
+    under = {"type": "http", "path": "/api/v1/health", "root_path": "/api", "method": "GET"}
+    assert [r.path for r in routes if r.matches(under)[0] is Match.FULL] == ["/v1/health"]

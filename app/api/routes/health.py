@@ -2,25 +2,18 @@
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
 from fastapi import APIRouter
 from sqlalchemy import text
 
+from app import app_version
 from app.api.deps import SessionDep, SettingsDep
 from app.api.errors import ProblemError, problem_responses
 from app.api.routing import PolicyRoute
 from app.models import Health
 
 router = APIRouter(route_class=PolicyRoute, tags=["health"])
-
-
-def _version() -> str:
-    try:
-        return version("hvbta")
-    except PackageNotFoundError:  # running from a checkout that is not installed
-        return "0+unknown"
 
 
 @router.get("/health", name="get", response_model=Health, responses=problem_responses(503))
@@ -30,4 +23,4 @@ def get(session: SessionDep, settings: SettingsDep) -> Any:
         session.exec(text("SELECT 1"))  # type: ignore[call-overload]
     except Exception as exc:  # noqa: BLE001 - any database failure means unhealthy
         raise ProblemError(503, f"the database is unreachable: {type(exc).__name__}") from None
-    return Health(status="ok", database="ok", version=_version(), auth=settings.auth)
+    return Health(status="ok", database="ok", version=app_version(), auth=settings.auth)

@@ -48,7 +48,7 @@ async def list_(
     type: Annotated[str | None, Query(max_length=200, description="Only robots of this type.")] = None,
 ) -> Any:
     """The site's robots in the order they were registered."""
-    return await site_list_page(request, "robots", Robot, RobotsPage, site, page, status, type)
+    return await site_list_page(request, Robot, RobotsPage, site, page, status, type)
 
 
 @router.get("/{robot_id}", name="get", response_model=RobotPublic)

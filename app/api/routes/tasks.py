@@ -48,7 +48,7 @@ async def list_(
     type: Annotated[str | None, Query(max_length=200, description="Only tasks of this type.")] = None,
 ) -> Any:
     """The site's tasks in the order they were posted."""
-    return await site_list_page(request, "tasks", Task, TasksPage, site, page, status, type)
+    return await site_list_page(request, Task, TasksPage, site, page, status, type)
 
 
 @router.get("/{task_id}", name="get", response_model=TaskPublic)
