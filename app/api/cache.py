@@ -31,7 +31,9 @@ import threading
 from collections import OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
+from typing import Annotated, Any
 
+from fastapi import Header
 from starlette.requests import Request
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -45,6 +47,20 @@ GZIP_MIN_BYTES = 4096
 CACHE_CONTROL = "private, no-cache"
 REVISION_SCOPE_KEY = "hvbta.revision_bound"
 """Where a route leaves the site and ETag its answer is bound to (:func:`revision_bound`)."""
+
+
+IfNoneMatch = Annotated[str | None, Header(description=(
+    "The `ETag` of a copy the client keeps: `304` with no body while the site has not changed since."))]
+"""The ``If-None-Match`` header of a route whose answer is bound to the site's revision."""
+_ETAG_HEADER = {"description": "Changes with every change of the site, its robots or its tasks.", "schema": {"type": "string"}}
+_CACHE_CONTROL_HEADER = {"description": f"`{CACHE_CONTROL}`: keep it, ask again with `If-None-Match`.",
+                         "schema": {"type": "string"}}
+REVISION_BOUND_RESPONSES: dict[int | str, dict[str, Any]] = {
+    200: {"headers": {"ETag": _ETAG_HEADER, "Cache-Control": _CACHE_CONTROL_HEADER}},
+    304: {"description": "Not Modified: the copy named by `If-None-Match` is still the answer (no body).",
+          "headers": {"ETag": _ETAG_HEADER, "Cache-Control": _CACHE_CONTROL_HEADER}},
+}
+"""The OpenAPI responses of a route whose answer is bound to the site's revision."""
 
 
 def revision_etag(site: SiteHead) -> str:
@@ -62,12 +78,12 @@ def etag_matches(if_none_match: str | None, etag: str) -> bool:
     return any(tag.strip() == "*" or tag.strip().removeprefix("W/") == opaque for tag in if_none_match.split(","))
 
 
-def revision_bound(request: Request, site: SiteHead) -> tuple[dict[str, str], bool]:
+def revision_bound(request: Request, site: SiteHead, if_none_match: str | None) -> tuple[dict[str, str], bool]:
     """Declare the route's answer a function of ``site`` at its revision: the headers to send with it, and
     whether the request's ``If-None-Match`` already holds it (answer ``304`` with those headers)."""
     etag = revision_etag(site)
     request.scope[REVISION_SCOPE_KEY] = (site.id, etag)
-    return {"ETag": etag, "Cache-Control": CACHE_CONTROL}, etag_matches(request.headers.get("if-none-match"), etag)
+    return {"ETag": etag, "Cache-Control": CACHE_CONTROL}, etag_matches(if_none_match, etag)
 
 
 @dataclass(frozen=True)

@@ -42,8 +42,8 @@ def page_of(session: Session, model: type[SQLModel], where: Sequence[ColumnEleme
     return page_model.model_validate({"data": data, "total": count, "limit": page.limit, "offset": page.offset})
 
 
-async def site_list_page(request: Request, model: type[SQLModel], page_model: type[P],
-                         site: SiteHead, page: Page, status: str | None, type_: str | None) -> Response:
+async def site_list_page(request: Request, model: type[SQLModel], page_model: type[P], site: SiteHead, page: Page,
+                         status: str | None, type_: str | None, if_none_match: str | None) -> Response:
     """A page of the site's robots or tasks (``model``), filtered by status and type.
 
     The answer is bound to the site's revision (:func:`app.api.cache.revision_bound`): it
@@ -51,7 +51,7 @@ async def site_list_page(request: Request, model: type[SQLModel], page_model: ty
     answer cache in front of the routes sends it again while the revision holds. The
     page is read in one trip to the thread pool, holding a request slot.
     """
-    headers, not_modified = revision_bound(request, site)
+    headers, not_modified = revision_bound(request, site, if_none_match)
     if not_modified:
         return Response(status_code=304, headers=headers)
 

@@ -7,6 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request, Response
 
 from app import documents
+from app.api.cache import REVISION_BOUND_RESPONSES, IfNoneMatch
 from app.api.deps import PageDep, RobotDep, SessionDep, SiteHeadDep, SiteWriteDep
 from app.api.errors import problem_responses
 from app.api.pages import site_list_page
@@ -41,14 +42,15 @@ def bulk_create(site: SiteWriteDep, body: RobotsBulkCreate, session: SessionDep)
     return rows
 
 
-@router.get("", name="list", response_model=RobotsPage)
+@router.get("", name="list", response_model=RobotsPage, responses=REVISION_BOUND_RESPONSES)
 async def list_(
     request: Request, site: SiteHeadDep, page: PageDep,
     status: Annotated[RobotStatus | None, Query(description="Only robots with this status.")] = None,
     type: Annotated[str | None, Query(max_length=200, description="Only robots of this type.")] = None,
+    if_none_match: IfNoneMatch = None,
 ) -> Any:
     """The site's robots in the order they were registered."""
-    return await site_list_page(request, Robot, RobotsPage, site, page, status, type)
+    return await site_list_page(request, Robot, RobotsPage, site, page, status, type, if_none_match)
 
 
 @router.get("/{robot_id}", name="get", response_model=RobotPublic)

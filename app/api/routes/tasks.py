@@ -7,6 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request, Response
 
 from app import documents
+from app.api.cache import REVISION_BOUND_RESPONSES, IfNoneMatch
 from app.api.deps import PageDep, SessionDep, SiteHeadDep, SiteWriteDep, TaskDep
 from app.api.errors import problem_responses
 from app.api.pages import site_list_page
@@ -41,14 +42,15 @@ def bulk_create(site: SiteWriteDep, body: TasksBulkCreate, session: SessionDep) 
     return rows
 
 
-@router.get("", name="list", response_model=TasksPage)
+@router.get("", name="list", response_model=TasksPage, responses=REVISION_BOUND_RESPONSES)
 async def list_(
     request: Request, site: SiteHeadDep, page: PageDep,
     status: Annotated[TaskStatus | None, Query(description="Only tasks with this status.")] = None,
     type: Annotated[str | None, Query(max_length=200, description="Only tasks of this type.")] = None,
+    if_none_match: IfNoneMatch = None,
 ) -> Any:
     """The site's tasks in the order they were posted."""
-    return await site_list_page(request, Task, TasksPage, site, page, status, type)
+    return await site_list_page(request, Task, TasksPage, site, page, status, type, if_none_match)
 
 
 @router.get("/{task_id}", name="get", response_model=TaskPublic)
