@@ -1,27 +1,30 @@
 """Answers that hold as long as their site's revision: an ETag from the revision, ``304``, and a cache of answers.
 
-A route whose answer is a function of its site's state (the robot and task pages)
-calls :func:`revision_bound`: the answer gets ``ETag`` from the site's revision
-(:func:`revision_etag`) and ``Cache-Control: private, no-cache`` (a client may keep
-it and asks again with ``If-None-Match``; a shared proxy keeps nothing), and a request
-whose ``If-None-Match`` names that ETag is answered ``304`` with no body.
+A route whose answer is a function of its site's state alone, the same for every
+caller who may see the site (the robot and task pages), calls :func:`revision_bound`:
+the answer gets ``ETag`` from the site's revision (:func:`revision_etag`) and
+``Cache-Control: private, no-cache`` (a client may keep it and asks again with
+``If-None-Match``; a shared proxy keeps nothing), and a request whose
+``If-None-Match`` names that ETag is answered ``304`` with no body.
 
 Every write of a site, its robots or its tasks raises the revision in its own
 transaction (:func:`app.documents.touch`), and the rows are read after the revision
 (in the same transaction on SQLite, a later statement on PostgreSQL): an answer is
 never staler than its ETag.
 
-:class:`AnswerCache` keeps, per process (:class:`Answers`), the answers the routes made this way, as
-they were sent (status, headers, body; gzipped for a client that accepts gzip), under
-the request's path, query, ``Accept-Encoding`` and credentials. Before the routes it
-checks a kept answer as HTTP revalidates one: it reads the caller and the site with
-the routes' own head query (:func:`app.api.deps.head_for`), and sends the answer
-again, or ``304``, only to the key it was made for while the site's ETag is still the
-one the route gave it. Anything else (another key, a revoked key, a changed or deleted
-site, a request it has never seen) goes on to the routes, which answer it; the head
-query read on the way is kept in the request's scope, so it is not run twice. The cache
-never makes an answer of its own: authentication, tenancy, limits and validation are
-the routes'.
+:class:`AnswerCache` keeps, per process (:class:`Answers`), the answers the routes
+made this way as they were sent (status, headers, body; gzipped for a client that
+accepts gzip), under the request's path, query and whether it accepts gzip. In front
+of the routes it checks a kept answer as HTTP revalidates one: it runs the routes'
+own head query for the request (:func:`app.api.deps.head_for`: the caller's key and
+the site) and sends the answer again, or ``304``, only to a caller with a live key
+who may see the site (:func:`app.api.deps.visible_site`, the site routes' tenancy
+rule) while the site is still at the revision the answer was made from. Anything
+else (no key, a revoked key, another manager's site, a changed or deleted site, a
+request it has never seen) goes on to the routes, which answer it; the head query
+read on the way stays in the request's scope, so it is not run twice. The cache never
+makes an answer of its own: authentication, tenancy, limits and validation are the
+routes'.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app import app_version
 from app.api.auth import SiteHead
-from app.api.deps import HEAD_SCOPE_KEY, head_for
+from app.api.deps import head_for, visible_site
 from app.api.errors import ProblemError
 
 GZIP_MIN_BYTES = 4096
@@ -79,19 +82,19 @@ def etag_matches(if_none_match: str | None, etag: str) -> bool:
 
 
 def revision_bound(request: Request, site: SiteHead, if_none_match: str | None) -> tuple[dict[str, str], bool]:
-    """Declare the route's answer a function of ``site`` at its revision: the headers to send with it, and
-    whether the request's ``If-None-Match`` already holds it (answer ``304`` with those headers)."""
+    """Declare the route's answer a function of ``site`` at its revision, the same for every caller who may see
+    the site: the headers to send with it, and whether the request's ``If-None-Match`` already holds it
+    (answer ``304`` with those headers). The answer may then be kept and sent again (:class:`AnswerCache`)."""
     etag = revision_etag(site)
-    request.scope[REVISION_SCOPE_KEY] = (site.id, etag)
+    request.scope[REVISION_SCOPE_KEY] = (site, etag)
     return {"ETag": etag, "Cache-Control": CACHE_CONTROL}, etag_matches(if_none_match, etag)
 
 
 @dataclass(frozen=True)
 class Answer:
-    """An answer as a route sent it, with whom and what it was made for."""
+    """An answer as a route sent it, and the site (at its revision) it was made from."""
 
-    key_id: int | None
-    site_id: int
+    site: SiteHead
     etag: str
     headers: tuple[tuple[bytes, bytes], ...]
     body: bytes
@@ -157,11 +160,12 @@ class AnswerCache:
     async def _holds(self, answer: Answer, scope: Scope, receive: Receive) -> bool:
         """Whether ``answer`` is still the one the routes would make for this request."""
         try:
-            head = await head_for(Request(scope, receive), answer.site_id)
+            head = await head_for(Request(scope, receive), answer.site.id)
         except ProblemError:  # no key, an unknown or revoked one: the routes answer it
             return False
-        return (head.principal is not None and head.principal.key_id == answer.key_id and head.site is not None
-                and revision_etag(head.site) == answer.etag)
+        except Exception:  # noqa: BLE001 - the database unreachable, say: the routes answer it (a 500 problem)
+            return False
+        return visible_site(head, answer.site.id) == answer.site
 
     async def _answer_and_keep(self, key: Hashable, scope: Scope, receive: Receive, send: Send) -> None:
         start: Message | None = None
@@ -182,27 +186,20 @@ class AnswerCache:
 
         await self.app(scope, receive, keep)
         bound = scope.get(REVISION_SCOPE_KEY)
-        kept = scope.get(HEAD_SCOPE_KEY)
-        if start is None or start["status"] != 200 or parts is None or bound is None or kept is None:
+        if start is None or start["status"] != 200 or parts is None or bound is None:
             return
-        site_id, etag = bound
-        head_site_id, head = kept
-        if head.principal is None or head_site_id != site_id:
-            return
-        self.answers.put(key, Answer(head.principal.key_id, site_id, etag, tuple(start.get("headers", ())),
-                                     b"".join(parts)))
+        site, etag = bound
+        self.answers.put(key, Answer(site, etag, tuple(start.get("headers", ())), b"".join(parts)))
 
 
 def _key(scope: Scope) -> Hashable:
-    """The request as far as a kept answer may depend on it: the path and query, whether it takes gzip, and a
-    hash of its credentials (an answer is only ever sent to the key it was made for: :meth:`AnswerCache._holds`)."""
-    authorization = accept_encoding = b""
+    """The request as far as a kept answer may depend on it: the path and query, and whether it takes gzip
+    (who asks is checked against the site each time: :meth:`AnswerCache._holds`)."""
+    accept_encoding = b""
     for name, value in scope["headers"]:
-        if name == b"authorization":
-            authorization = value
-        elif name == b"accept-encoding":
+        if name == b"accept-encoding":
             accept_encoding = value
-    return scope["path"], scope["query_string"], b"gzip" in accept_encoding, hash(authorization)
+    return scope["path"], scope["query_string"], b"gzip" in accept_encoding
 
 
 async def _send_again(answer: Answer, scope: Scope, send: Send) -> None:

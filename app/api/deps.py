@@ -165,14 +165,22 @@ def visible(site: _Owned | None, user: Principal) -> bool:
 # --------------------------------------------------------------------------- the site
 
 
+def visible_site(head: Head, site_id: int) -> SiteHead | None:
+    """Site ``site_id`` of the head query as its caller may see it, or None (no such site, or another
+    manager's): the one tenancy rule of every site route, and of the answers kept for them."""
+    site = head.site
+    if site is None or site.id != site_id or head.principal is None or not visible(site, head.principal):
+        return None
+    return site
+
+
 async def get_site_head(site_id: SiteId, request: Request) -> SiteHead:
     """The path's site as the caller may see it. It calls :func:`get_head` itself instead of depending
     on it: one dependency fewer to resolve costs every site request less than the query itself."""
-    head = await get_head(request)
-    assert head.principal is not None
-    if head.site is None or head.site.id != site_id or not visible(head.site, head.principal):
+    site = visible_site(await get_head(request), site_id)
+    if site is None:
         raise not_found(f"site {site_id}")
-    return head.site
+    return site
 
 
 SiteHeadDep = Annotated[SiteHead, Depends(get_site_head)]

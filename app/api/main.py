@@ -123,8 +123,8 @@ def create_app(settings: Settings | None = None, *, engine: Engine | None = None
     app.add_middleware(Idempotency)  # records answers before they are compressed
     app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
-    app.add_middleware(AnswerCache, answers=app.state.answers)  # keeps answers as sent (gzipped or not)
     app.add_middleware(AllowedMethods)
+    app.add_middleware(AnswerCache, answers=app.state.answers)  # answers as sent (gzipped or not), by GET routes
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"],
                            allow_headers=["*"], expose_headers=["Idempotent-Replayed"])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from app.api.auth import SiteHead
 from app.api.cache import Answer, Answers, etag_matches
 from tests.api.harness import Api, make_api
 
@@ -36,15 +37,14 @@ def test_a_page_is_sent_again_until_the_site_changes(api: Api):
 
 
 def test_if_none_match_gets_304_from_the_route_and_from_the_cache(api: Api):
-    """A client that kept the page asks with its ETag: 304 and no body, whether the page was kept here
-    (another key's first request is the route's) or not; a stale ETag gets the new page."""
+    """A client that kept the page asks with its ETag: 304 and no body, whether the page was kept here or
+    not (the route answers for a query nothing was kept for); a stale ETag gets the new page."""
     site = api.import_table1(api.admin)
     url = f"/v1/sites/{site['id']}/robots"
     first = api.client.get(url, headers=api.admin)
     etag = first.headers["etag"]
-    other_admin = api.key("admin", "second")
-    for headers in (other_admin, api.admin):  # the route (nothing kept for that key), then the cache
-        answer = api.client.get(url, headers=headers | {"If-None-Match": etag})
+    for params in ({"limit": 50}, {}):  # the same page: the route (nothing kept for this query), then the cache
+        answer = api.client.get(url, params=params, headers=api.admin | {"If-None-Match": etag})
         assert answer.status_code == 304 and answer.content == b"" and answer.headers["etag"] == etag
     listed = api.client.get(url, headers=api.admin | {"If-None-Match": f'"other", {etag}'})
     assert listed.status_code == 304
@@ -54,26 +54,30 @@ def test_if_none_match_gets_304_from_the_route_and_from_the_cache(api: Api):
     assert stale.status_code == 200 and stale.json()["data"][0]["name"] == "renamed" and stale.headers["etag"] != etag
 
 
-def test_a_kept_answer_goes_only_to_the_key_it_was_made_for(api: Api):
-    """Another manager asking for the same URL gets the route's 404; a revoked key the route's 401; a
-    missing key 401; the owner's answer is still kept for the owner."""
+def test_a_kept_answer_goes_only_to_callers_who_may_see_the_site(api: Api):
+    """Another manager asking for the same URL gets the route's 404, a missing or unknown key the route's
+    401, a revoked key 401; the owner and an admin get the kept answer."""
     owner = api.key("manager", "owner")
     site = api.site(owner)
     url = f"/v1/sites/{site['id']}/tasks"
-    assert api.client.get(url, headers=owner).status_code == 200
+    first = api.client.get(url, headers=owner)
+    assert first.status_code == 200
     answers: Answers = api.app.state.answers
     hits = answers.hits
     stranger = api.key("manager", "stranger")
-    assert api.client.get(url, headers=stranger).status_code == 404
-    assert api.client.get(url).status_code == 401
-    assert api.client.get(url, headers={"Authorization": owner["Authorization"] + "x"}).status_code == 401
+    for headers, status in ((stranger, 404), ({}, 401), ({"Authorization": owner["Authorization"] + "x"}, 401)):
+        refused = api.client.get(url, headers=headers)
+        assert refused.status_code == status and refused.headers["content-type"] == "application/problem+json"
     assert answers.hits == hits
-    assert api.client.get(url, headers=owner).status_code == 200 and answers.hits == hits + 1
+    for headers in (owner, api.admin):
+        again = api.client.get(url, headers=headers)
+        assert again.status_code == 200 and again.content == first.content
+    assert answers.hits == hits + 2
     me = api.client.get("/v1/keys/me", headers=owner).json()
     assert api.client.delete(f"/v1/keys/{me['key_id']}", headers=api.admin).status_code == 204
     refused = api.client.get(url, headers=owner)
     assert refused.status_code == 401 and refused.headers["content-type"] == "application/problem+json"
-    assert answers.hits == hits + 1
+    assert answers.hits == hits + 2
 
 
 def test_a_deleted_site_is_not_answered_from_the_cache(api: Api):
@@ -129,7 +133,7 @@ def test_answers_are_bounded_in_bytes():
     answers = Answers(max_bytes=800)
 
     def answer(size: int) -> Answer:
-        return Answer(1, 1, 'W/"x"', (), b"x" * size)
+        return Answer(SiteHead(1, None, 1, None), 'W/"x"', (), b"x" * size)
 
     for k in range(10):
         answers.put(k, answer(100))
@@ -172,3 +176,24 @@ def test_a_large_page_is_kept_gzipped_for_gzip_clients(api: Api):
     assert api.client.patch(f"{url}/{task_id}", json={"priority": 7}, headers=api.admin).status_code == 200
     changed = api.client.get(url, params={"limit": 100}, headers=api.admin | {"Accept-Encoding": "gzip"})
     assert changed.headers["content-encoding"] == "gzip" and changed.json()["data"][0]["priority"] == 7
+
+
+def test_a_failing_head_query_leaves_the_answer_to_the_routes(api: Api, monkeypatch: pytest.MonkeyPatch):
+    """The database unreachable while a kept answer is checked: nothing is sent from the cache, and the
+    routes answer the failure as every other (a 500 problem document); once it is back, the page is served."""
+    site = api.site(api.admin)
+    url = f"/v1/sites/{site['id']}/tasks"
+    assert api.client.get(url, headers=api.admin).status_code == 200
+    answers: Answers = api.app.state.answers
+    hits = answers.hits
+    reader = api.app.state.head_reader
+
+    async def down(token: str | None, site_id: int | None):
+        raise RuntimeError("the database is down")
+
+    monkeypatch.setattr(reader, "read", down)
+    failed = api.client.get(url, headers=api.admin)
+    assert failed.status_code == 500 and failed.headers["content-type"] == "application/problem+json"
+    assert answers.hits == hits
+    monkeypatch.undo()
+    assert api.client.get(url, headers=api.admin).status_code == 200 and answers.hits == hits + 1
