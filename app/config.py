@@ -58,7 +58,7 @@ class Settings(BaseSettings):
     )
     page_cache_bytes: int = Field(
         32 * 1024 * 1024, ge=0,
-        description="Memory per API process for robot and task list pages, keyed by the site's revision (0: off).",
+        description="Memory per API process for the robot and task pages it keeps, valid while the site's revision holds (0: none).",
     )
     db_pool_size: int = Field(
         20, ge=1, le=1000,

@@ -378,7 +378,8 @@ def ratios(rows: list[Row]) -> list[str]:
               help="A PostgreSQL server (any database on it); the benchmark makes and drops its own database.")
 @click.option("--requests", "n_requests", type=click.IntRange(100, 1_000_000), default=3000, show_default=True,
               help="GET requests measured per backend.")
-@click.option("--concurrency", type=click.IntRange(1, 1000), default=100, show_default=True)
+@click.option("--concurrency", type=click.IntRange(1, 1000), default=None,
+              help="Requests in flight at once: 100 by default, 1 with --cpu-per-request.")
 @click.option("--bulk-repeats", type=click.IntRange(1, 1000), default=10, show_default=True)
 @click.option("--workers", type=click.IntRange(1, 64), default=1, show_default=True, help="API processes.")
 @click.option("--big-site/--no-big-site", default=True, show_default=True,
@@ -395,7 +396,7 @@ def ratios(rows: list[Row]) -> list[str]:
                    "with this one, a process per run; the table has both and the ratio.")
 @click.option("--pairs", type=click.IntRange(1, 100), default=3, show_default=True,
               help="With --against: runs of each checkout per backend.")
-def command(backend: str, postgres_url: str, n_requests: int, concurrency: int, bulk_repeats: int, workers: int,
+def command(backend: str, postgres_url: str, n_requests: int, concurrency: int | None, bulk_repeats: int, workers: int,
             big_site: bool, fmt: str, cpu_per_request: bool, cpu_client: str, against: Path | None, pairs: int) -> None:
     """Requests/s and p50/p99 latency of the API on SQLite and PostgreSQL (a table)."""
     progress = fmt == "text" and sys.stderr.isatty()
@@ -406,8 +407,9 @@ def command(backend: str, postgres_url: str, n_requests: int, concurrency: int, 
 
     if cpu_per_request:
         cpu_command(["sqlite", "postgres"] if backend == "both" else [backend], postgres_url, n_requests, cpu_client,
-                    against, pairs, fmt, say)
+                    against, pairs, fmt, say, concurrency=concurrency or 1)
         return
+    concurrency = concurrency or 100
 
     rows: list[Row] = []
     notes: list[str] = []
@@ -445,11 +447,13 @@ def command(backend: str, postgres_url: str, n_requests: int, concurrency: int, 
 
 
 def cpu_command(backends: list[str], postgres_url: str, n_requests: int, client: str, against: Path | None, pairs: int,
-                fmt: str, say: Callable[[str], None]) -> None:
+                fmt: str, say: Callable[[str], None], *, concurrency: int = 1) -> None:
     """``--cpu-per-request``: this checkout alone (one run per backend), or against another in alternation."""
     from app.bench import read_cpu
 
-    options = {"requests": n_requests, "postgres_url": postgres_url, "client": client}
+    options: dict[str, Any] = {"requests": n_requests, "postgres_url": postgres_url, "client": client}
+    if concurrency > 1:
+        options["concurrency"] = concurrency
     if against is None:
         runs = []
         for name in backends:
@@ -466,5 +470,6 @@ def cpu_command(backends: list[str], postgres_url: str, n_requests: int, client:
     if fmt == "json":
         click.echo(json.dumps({"pairs": rows, "before": str(against), "after": str(PROJECT_ROOT)}, indent=2))
         return
-    click.echo(f"before: {against}; after: {PROJECT_ROOT}; {n_requests} requests × 3 rounds per run ({client})")
+    click.echo(f"before: {against}; after: {PROJECT_ROOT}; {n_requests} requests × 3 rounds per run ({client}, "
+               f"{concurrency} at once)")
     click.echo(read_cpu.render(rows))

@@ -5,7 +5,8 @@ PostgreSQL database dropped afterwards), migrated; the app of :func:`app.api.mai
 on it, its lifespan started; an admin key; a site with 100 tasks posted through the app. Then
 ``GET /v1/sites/{id}/tasks?limit=100`` with the key is sent ``warmup`` times and then
 ``rounds`` times ``requests`` times straight into the ASGI app (a minimal ASGI caller: no
-network, no HTTP client, so nearly all the CPU counted is the app's own), each answer checked
+network, no HTTP client, so nearly all the CPU counted is the app's own; one request after
+another, or ``concurrency`` at once as asyncio tasks), each answer checked
 (200 and the same bytes). The figure is ``time.process_time()`` (every thread of the process,
 user and system: the PostgreSQL socket's system calls count) per request, in µs; the lowest
 round is the reading (a busy machine only ever adds to it). The collector is run and the
@@ -95,7 +96,7 @@ def tasks_document(n: int, width: int) -> list[dict[str, Any]]:
 
 
 async def _measure(app: Any, key: str, requests: int, rounds: int, warmup: int, client: str,
-                   profile: str | None = None) -> dict[str, Any]:
+                   profile: str | None = None, concurrency: int = 1) -> dict[str, Any]:
     lifespan_in: asyncio.Queue = asyncio.Queue()
     lifespan_out: asyncio.Queue = asyncio.Queue()
     lifespan = asyncio.ensure_future(app({"type": "lifespan", "asgi": {"version": "3.0"}, "state": {}},
@@ -132,11 +133,15 @@ async def _measure(app: Any, key: str, requests: int, rounds: int, warmup: int, 
             async def get() -> tuple[int, bytes]:
                 return await call(app, "GET", path, query=PAGE, headers=auth)
 
-        async def run(n: int) -> None:
+        async def one_after_another(n: int) -> None:
             for _ in range(n):
                 status, body = await get()
                 if status != 200 or body != page:
                     raise RuntimeError(f"GET {path}: {status} {body[:300]!r}")
+
+        async def run(n: int) -> None:
+            shares = [n // concurrency + (1 if k < n % concurrency else 0) for k in range(concurrency)]
+            await asyncio.gather(*(one_after_another(share) for share in shares))
 
         await run(warmup)
         gc.collect()
@@ -191,7 +196,7 @@ class _Profiler:
 
 def measure(backend: str, *, requests: int = 3000, rounds: int = 3, warmup: int = 300,
             postgres_url: str = DEFAULT_POSTGRES, loop: str = "uvloop", client: str = "asgi",
-            profile: str | None = None) -> dict[str, Any]:
+            profile: str | None = None, concurrency: int = 1) -> dict[str, Any]:
     """µs of process CPU per warm ``GET /v1/sites/{id}/tasks?limit=100`` of this checkout's app on ``backend``."""
     import logging
 
@@ -219,7 +224,7 @@ def measure(backend: str, *, requests: int = 3000, rounds: int = 3, warmup: int 
                     import uvloop
 
                     runner = uvloop.run
-                result = runner(_measure(app, key, requests, rounds, warmup, client, profile))
+                result = runner(_measure(app, key, requests, rounds, warmup, client, profile, concurrency))
             finally:
                 gc.unfreeze()
                 engine.dispose()
@@ -228,7 +233,7 @@ def measure(backend: str, *, requests: int = 3000, rounds: int = 3, warmup: int 
     import app as package
 
     return {"backend": backend, "code": str(Path(package.__file__).resolve().parent.parent), "requests": requests,
-            "rounds": rounds, "loop": loop, "client": client} | result
+            "rounds": rounds, "loop": loop, "client": client, "concurrency": concurrency} | result
 
 
 # --------------------------------------------------------------------------- before / after
@@ -292,12 +297,13 @@ def _main() -> None:
     parser.add_argument("--postgres-url", default=DEFAULT_POSTGRES)
     parser.add_argument("--loop", choices=["uvloop", "asyncio"], default="uvloop")
     parser.add_argument("--client", choices=["asgi", "httpx", "httpx-gzip"], default="asgi")
+    parser.add_argument("--concurrency", type=int, default=1, help="requests in flight at once (asyncio tasks)")
     parser.add_argument("--profile", metavar="FILE", help="profile the measured rounds: FILE.prof (cProfile) or FILE.txt "
                                                           "(pyinstrument, if installed); use --rounds 1 with .txt")
     args = parser.parse_args()
     print(json.dumps(measure(args.backend, requests=args.requests, rounds=args.rounds, warmup=args.warmup,
                              postgres_url=args.postgres_url, loop=args.loop, client=args.client,
-                             profile=args.profile)))
+                             profile=args.profile, concurrency=args.concurrency)))
 
 
 if __name__ == "__main__":
