@@ -85,12 +85,14 @@ def test_bench_api_cpu_per_request_of_this_checkout_and_against_another(tmp_path
     one twice) and gives the ratio."""
     from app.config import PROJECT_ROOT
 
-    result = CliRunner().invoke(command, ["--cpu-per-request", "--backend", "sqlite", "--requests", "100", "--format", "json"])
+    result = CliRunner().invoke(command, ["--cpu-per-request", "--backend", "sqlite", "--requests", "100", "--format", "json",
+                                          "--concurrency", "3"])
     assert result.exit_code == 0, result.output
     (run,) = json.loads(result.stdout)["runs"]
     assert run["backend"] == "sqlite" and run["code"] == str(PROJECT_ROOT) and run["requests"] == 100
     assert len(run["cpu_us_rounds"]) == 3 and run["cpu_us"] == min(run["cpu_us_rounds"]) > 0 and run["page_bytes"] > 10_000
+    assert run["concurrency"] == 3
     result = CliRunner().invoke(command, ["--cpu-per-request", "--backend", "sqlite", "--requests", "100", "--against",
                                           str(PROJECT_ROOT), "--pairs", "1"])
     assert result.exit_code == 0, result.output
-    assert "sqlite: median" in result.output and "after/before" in result.output
+    assert "sqlite: median" in result.output and "after/before" in result.output and "1 at once" in result.output
