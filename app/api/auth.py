@@ -9,13 +9,13 @@ request on. ``last_used_at`` is written at most once a minute per key
 (:func:`app.apikeys.touch`), so reads stay reads.
 
 The query runs without a trip to the thread pool (the trip, not the query, was most
-of a cached page's cost): on SQLite in the event loop on a connection of its own (a
+of a kept page's cost): on SQLite in the event loop on a connection of its own (a
 local read of a few pages; the busy timeout is :data:`INLINE_TIMEOUT_MS`), on
 PostgreSQL on psycopg's async pool (:class:`psycopg_pool.AsyncConnectionPool`, in
 autocommit with a ``statement_timeout``). If that fails for any reason the same
 query runs on the app's engine in a worker thread.
 
-On PostgreSQL the query is most of what the server itself spends on a cached page,
+On PostgreSQL the query is most of what the server itself spends on a kept page,
 so it is kept lean: the statement is written with psycopg's positional placeholders
 once (not converted per request), prepared on the server on first use, its rows read
 as plain tuples, on a cursor that each pooled connection keeps (:class:`HeadConnection`),

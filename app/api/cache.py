@@ -45,8 +45,6 @@ from app.api.auth import SiteHead
 from app.api.deps import head_for, visible_site
 from app.api.errors import ProblemError
 
-GZIP_MIN_BYTES = 4096
-"""Answers from this size on are gzip-compressed for clients that accept it (never an event stream)."""
 CACHE_CONTROL = "private, no-cache"
 REVISION_SCOPE_KEY = "hvbta.revision_bound"
 """Where a route leaves the site and ETag its answer is bound to (:func:`revision_bound`)."""

@@ -32,13 +32,15 @@ from app import app_version
 from app.api import docs, errors, routes
 from app.api import openapi as openapi_document
 from app.api.auth import HeadReader
-from app.api.cache import GZIP_MIN_BYTES, AnswerCache, Answers
+from app.api.cache import AnswerCache, Answers
 from app.api.methods import AllowedMethods, Dashboard
 from app.api.middleware import BodySizeLimit, CatchErrors, Idempotency
 from app.config import Settings, get_settings
 from app.db import engine_from_settings
 
 API_PREFIX = "/v1"
+GZIP_MIN_BYTES = 4096
+"""Answers from this size on are gzip-compressed for clients that accept it (never an event stream)."""
 
 
 def routers() -> tuple[APIRouter, ...]:

@@ -155,7 +155,7 @@ def test_etag_comparison_is_weak_and_takes_lists():
 def test_a_large_page_is_kept_gzipped_for_gzip_clients(api: Api):
     """A page from GZIP_MIN_BYTES on: a client that accepts gzip gets it compressed (``Vary: Accept-Encoding``),
     and the compressed answer is kept, so it is compressed once; a plain client gets the plain page."""
-    from app.api.cache import GZIP_MIN_BYTES
+    from app.api.main import GZIP_MIN_BYTES
 
     site = api.site(api.admin)
     _tasks(api, site, 40)
