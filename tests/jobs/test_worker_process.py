@@ -21,6 +21,8 @@ from tests.jobs.conftest import process_env, stuck_site, table1
 from tests.jobs.test_job import submit
 
 FINAL = ("succeeded", "failed", "cancelled")
+LONG_WAIT_S = 4 * WAIT_S
+"""The hang guard of a 100 × 300 plan's stages in a worker process (a loaded machine runs it several times slower)."""
 
 
 def row(api: Api, plan_id: int) -> Any:
@@ -39,7 +41,7 @@ def test_a_plan_whose_worker_is_killed_is_completed_once_by_another(jobs_api_sql
     env = process_env(api)
     first = worker_process(env)
     running = wait_until(lambda: (r := row(api, long_plan))["stage"] in ("assignment", "paths") and r,
-                         what="the long plan to be well under way", timeout=90)
+                         what="the long plan to be well under way", timeout=LONG_WAIT_S)
     first.signal(signal.SIGKILL)  # the whole process, at once: nothing of it runs any more
     first.wait(10)
     killed_at = row(api, long_plan)
@@ -49,7 +51,8 @@ def test_a_plan_whose_worker_is_killed_is_completed_once_by_another(jobs_api_sql
 
     second = worker_process(env)
     for plan_id in [long_plan, *others]:
-        wait_until(lambda plan_id=plan_id: row(api, plan_id)["status"] in FINAL, what=f"plan {plan_id} to end", timeout=120, every=0.1)
+        wait_until(lambda plan_id=plan_id: row(api, plan_id)["status"] in FINAL, what=f"plan {plan_id} to end",
+                   timeout=LONG_WAIT_S, every=0.1)
     done = row(api, long_plan)
     assert done["status"] == "succeeded" and done["attempts"] == 2
     assert done["worker_id"] != running["worker_id"] and done["result"]["metrics"]["validation"]["valid"]
