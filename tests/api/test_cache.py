@@ -43,9 +43,12 @@ def test_if_none_match_gets_304_from_the_route_and_from_the_cache(api: Api):
     url = f"/v1/sites/{site['id']}/robots"
     first = api.client.get(url, headers=api.admin)
     etag = first.headers["etag"]
-    for params in ({"limit": 50}, {}):  # the same page: the route (nothing kept for this query), then the cache
+    answers: Answers = api.app.state.answers
+    hits = answers.hits
+    for params, sent_again in (({"limit": 50}, 0), ({}, 1)):  # the same page: the route (nothing kept), then the cache
         answer = api.client.get(url, params=params, headers=api.admin | {"If-None-Match": etag})
         assert answer.status_code == 304 and answer.content == b"" and answer.headers["etag"] == etag
+        assert answer.headers["cache-control"] == "private, no-cache" and answers.hits == hits + sent_again
     listed = api.client.get(url, headers=api.admin | {"If-None-Match": f'"other", {etag}'})
     assert listed.status_code == 304
     robot_id = first.json()["data"][0]["id"]
